@@ -14,6 +14,7 @@ import sys
 
 import numpy as np
 
+from . import casestudy
 from .errors import DeltaError
 
 __all__ = ["main", "build_parser"]
@@ -235,9 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--accuracy", type=positive_triple, required=True, metavar="DX,DY,DZ",
                    help="largest allowed errors along x, y, z")
     p.add_argument("--center", type=triple, metavar="X,Y,Z", help="box centre (default: home position)")
-    p.add_argument("--grid", type=int_triple, default=[80, 80, 40], metavar="NX,NY,NZ",
+    p.add_argument("--grid", type=int_triple, default=list(casestudy.GRID), metavar="NX,NY,NZ",
                    help="grid points of the box (default 80,80,40)")
-    p.add_argument("--eps-deg", type=triple_interval, default=[0.001, 0.5], metavar="LO,HI",
+    p.add_argument("--eps-deg", type=triple_interval, default=list(casestudy.EPS_INTERVAL_DEG), metavar="LO,HI",
                    help="search interval of eps, degrees (default 0.001,0.5)")
     p = command("design", cmd_design, "the bi-level cascaded design (Level 1 NSGA-II, Level 2 "
                 "on every Pareto member); default: the thesis's case study")

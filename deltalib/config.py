@@ -46,12 +46,13 @@ import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from . import casestudy
 from .errors import DeltaError
 
 __all__ = ["ConfigError", "DesignConfig", "load_config", "config_from_dict", "THESIS_BOUNDS"]
 
 #: Side constraints of section 6.1 (the text; the Appendix GA script uses others).
-THESIS_BOUNDS = {"a": (5.0, 45.0), "b": (55.0, 95.0), "R": (10.0, 20.0), "r": (5.0, 10.0)}
+THESIS_BOUNDS = casestudy.SIDE_CONSTRAINTS
 
 _SCHEMA = {
     "targets": ("dx", "dy", "dz"),
@@ -118,18 +119,18 @@ class DesignConfig:
     Invalid values raise :class:`ConfigError` naming the key.
     """
 
-    targets: tuple = (0.175, 0.175, 0.200)
-    box: tuple = (40.0, 40.0, 30.0)
+    targets: tuple = casestudy.TARGETS
+    box: tuple = casestudy.BOX
     center: tuple | None = None
-    grid: tuple = (80, 80, 40)
+    grid: tuple = casestudy.GRID
     constraint: str = "corners"
     bounds: dict = field(default_factory=lambda: dict(THESIS_BOUNDS))
-    population: int = 20
-    generations: int = 400
-    crossover: float = 0.8
-    mutation: float = 0.08
+    population: int = casestudy.GA["population"]
+    generations: int = casestudy.GA["generations"]
+    crossover: float = casestudy.GA["crossover"]
+    mutation: float = casestudy.GA["mutation"]
     seed: int = 1
-    eps_deg: tuple = (0.001, 0.5)
+    eps_deg: tuple = casestudy.EPS_INTERVAL_DEG
 
     def __post_init__(self) -> None:
         set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731

@@ -47,6 +47,7 @@ from typing import Callable, NamedTuple
 import numpy as np
 from scipy import optimize
 
+from . import casestudy
 from .accuracy import workspace_errors
 from .config import DesignConfig
 from .errors import DeltaError, GeometryError
@@ -85,7 +86,7 @@ class DesignError(DeltaError):
 
 
 # --- shared helpers -------------------------------------------------------------------
-def prescribed_points(geometry: Geometry, box, center=None, grid=(80, 80, 40)) -> np.ndarray:
+def prescribed_points(geometry: Geometry, box, center=None, grid=casestudy.GRID) -> np.ndarray:
     """Grid of the prescribed workspace W_P (faces included), shape (nx ny nz, 3).
 
     ``center`` defaults to the home position of ``geometry`` (all theta_1i = 0, as the
@@ -271,8 +272,8 @@ class Level2Result:
         return [None if x is None else math.degrees(x) for x in self.roots_rad]
 
 
-def level2(geometry: Geometry, targets, *, box, center=None, grid=(80, 80, 40),
-           eps_deg=(0.001, 0.5), xtol_rad: float = 1e-12) -> Level2Result:
+def level2(geometry: Geometry, targets, *, box, center=None, grid=casestudy.GRID,
+           eps_deg=casestudy.EPS_INTERVAL_DEG, xtol_rad: float = 1e-12) -> Level2Result:
     """Level 2 design (sections 5.2, 6.2): eps_d by Brent's method on eq. 5.1.
 
     Parameters

@@ -41,6 +41,7 @@ import sys
 
 import numpy as np
 
+from . import casestudy
 from .accuracy import geometric_error
 from .errors import DeltaError, InputError, SingularityError, UnreachableError
 from .geometry import Geometry
@@ -719,7 +720,7 @@ def compare_containment(designs: dict, size, *, tol: float = 1.0, n: int = 21) -
     return rows
 
 
-def cost_comparison(geometry: Geometry, targets, size, center=None, *, grid=(80, 80, 40),
+def cost_comparison(geometry: Geometry, targets, size, center=None, *, grid=casestudy.GRID,
                     tol: float = 1.0, rtol: float = 0.05, max_boxes: int = 20000) -> dict:
     """Wall time and work of the cascade's Level 2 beside the interval methods, one run.
 

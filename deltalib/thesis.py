@@ -42,6 +42,7 @@ import math
 
 import numpy as np
 
+from . import casestudy
 from .errors import DeltaError
 from .geometry import PHI, Geometry, as_angles, as_points
 from .kinematics import fk, ik
@@ -53,36 +54,16 @@ __all__ = [
     "dominated_rows", "mobility", "h_as_printed", "jacobian_variants", "fd_jacobian",
 ]
 
-#: Table 6-1, cm: (dx, dy, dz) accuracy targets.
-TABLE_6_1 = (0.175, 0.175, 0.200)
-#: Table 6-2, cm: edge lengths of W_P.
-TABLE_6_2 = (40.0, 40.0, 30.0)
-#: Table 6-3: GA settings.
-TABLE_6_3 = {"generations": 400, "population": 20, "crossover": 0.8, "mutation": 0.08,
-             "function_tolerance": 1e-6, "constraint_tolerance": 1e-3}
-#: Table 6-4 as printed: the four numbers of each design row, then (eta_s^W, kappa_s^W).
-#: The header says [a b r R]; whether the columns really are in that order is a question
-#: the case-study notebook answers.
-TABLE_6_4 = (
-    ((39.9863, 79.9235, 10.0166, 9.9834), (0.0015, 0.5367)),
-    ((39.9528, 60.9077, 19.6304, 6.4430), (0.0102, 0.1285)),
-    ((39.9621, 60.0559, 19.6299, 5.2806), (0.0130, 0.1076)),
-    ((39.7645, 70.0246, 15.5703, 7.6932), (0.0030, 0.3329)),
-    ((39.3381, 75.0214, 16.4232, 8.1021), (0.0023, 0.4156)),
-    ((39.8283, 68.3081, 14.8011, 8.8470), (0.0031, 0.3168)),
-    ((39.9505, 65.8469, 12.2295, 6.9868), (0.0036, 0.2744)),
-    ((39.4875, 72.1708, 17.9983, 7.6703), (0.0028, 0.3569)),
-)
-#: Side constraints of section 6.1 (text), in the order a, b, R, r.
-SIDE_CONSTRAINTS = {"a": (5.0, 45.0), "b": (55.0, 95.0), "R": (10.0, 20.0), "r": (5.0, 10.0)}
-#: Bounds of the Appendix GA script, ``lb`` and ``ub`` over x0 = [a, b, f, e].
-APPENDIX_LB = (20.0, 60.0, 10.0, 5.0)
-APPENDIX_UB = (40.0, 80.0, 20.0, 10.0)
-#: The selected design of section 6.3 (first row of Table 6-4) and its eps_d, degrees.
-SELECTED = TABLE_6_4[0][0]
-EPS_D_DEG = 0.1309
-#: Time of the whole cascade, section 6.4 (2.30 GHz quad-core Core i5, 12 GB RAM).
-SECONDS = 240.0
+TABLE_6_1 = casestudy.TARGETS
+TABLE_6_2 = casestudy.BOX
+TABLE_6_3 = casestudy.GA
+TABLE_6_4 = casestudy.TABLE_6_4
+SIDE_CONSTRAINTS = casestudy.SIDE_CONSTRAINTS
+APPENDIX_LB = casestudy.APPENDIX_LB
+APPENDIX_UB = casestudy.APPENDIX_UB
+SELECTED = casestudy.SELECTED
+EPS_D_DEG = casestudy.EPS_D_DEG
+SECONDS = casestudy.SECONDS
 
 _TAN30 = math.tan(math.radians(30.0))
 
@@ -160,7 +141,7 @@ def appendix_plane(a: float, b: float) -> float:
     return math.sqrt(b * b - a * a) + 1e-10
 
 
-def table_6_4_readings(grid=(80, 80, 40), box=TABLE_6_2, *, center: str = "home"):
+def table_6_4_readings(grid=casestudy.GRID, box=TABLE_6_2, *, center: str = "home"):
     """Each row of Table 6-4 read as [a b R r] and as [a b r R] (the header's order).
 
     ``center``: "home" (the box centred at the home position, section 6 and Fig. 6-1) or

@@ -6,10 +6,12 @@ precomputed plotly figures of the same chapter instead.
 
 from __future__ import annotations
 
+from . import casestudy
+
 
 # --- the bi-level design (chapters 5-6) ------------------------------------------------
-def design_explorer(members, *, box=(40.0, 40.0, 30.0), center=None, grid=(20, 20, 10),
-                    targets=(0.175, 0.175, 0.200), eps_deg=(0.001, 0.5)):
+def design_explorer(members, *, box=casestudy.BOX, center=None, grid=(20, 20, 10),
+                    targets=casestudy.TARGETS, eps_deg=casestudy.EPS_INTERVAL_DEG):
     """Choose a Pareto member and the accuracy targets; eps_d follows live.
 
     ``members``: the Pareto members of :func:`deltalib.design.design` (or geometries).
@@ -279,7 +281,7 @@ def error_explorer(*, n: int = 224):
 
 
 # --- interval validation (section 6.4) -------------------------------------------------
-def paving_explorer(*, box=(40.0, 40.0, 30.0)):
+def paving_explorer(*, box=casestudy.BOX):
     """Certified containment live: geometry sliders, the SIVIA width and a section height;
     shows the eight-corner answer, the sampled whole-box check and the certified verdict
     (:func:`deltalib.interval.certify_box`) with the paving's section at that height."""

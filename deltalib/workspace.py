@@ -24,6 +24,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy import optimize
 
+from . import casestudy
 from .errors import DeltaError, InputError
 from .geometry import Geometry, as_points
 from .kinematics import leg_coordinates
@@ -41,7 +42,7 @@ __all__ = [
 ]
 
 #: Grid of the prescribed box used by the thesis's Level 1: 80 x 80 x 40 = 256,000 points.
-THESIS_GRID = (80, 80, 40)
+THESIS_GRID = casestudy.GRID
 
 
 def h(geometry: Geometry, points) -> np.ndarray:
