@@ -10,6 +10,10 @@
 * :func:`box_maximum` checks the corner assumption (Briot & Bonev): the true maximum over
   the whole input box, by dense sampling and local optimisation.
 
+:func:`geometric_error` and :func:`workspace_errors` validate their inputs and then run
+either the numpy reference path here or the compiled kernels (:mod:`deltalib.kernels`), as
+:mod:`deltalib.backend` selects.
+
 Lengths are in the geometry's unit; ``eps_rad`` in radians.
 """
 
@@ -21,9 +25,14 @@ from typing import NamedTuple
 import numpy as np
 from scipy import optimize
 
-from .errors import AssemblyError, DeltaError, first_bad_index
+from . import backend as _backend
+from .errors import DeltaError, raise_first
 from .geometry import Geometry, as_points
-from .kinematics import _elbows, _jacobian_from, checked_factors, fk, ik, jacobian
+from .kernels.status import ERRORS, NO_ASSEMBLY
+from .kinematics import (_check_mode, _elbows, _jacobian_from, _pose_status, checked_factors,
+                         fk, ik, jacobian)
+from .stiffness import _eigen
+from .workspace import inside
 
 __all__ = [
     "CORNERS",
@@ -74,8 +83,6 @@ def condition_number(geometry: Geometry, points, *, norm: str = "2", invalid: st
     """
     if norm not in ("2", "fro"):
         raise DeltaError(f"norm={norm!r}: choose '2' or 'fro'")
-    from .stiffness import _eigen  # local: stiffness imports nothing from here
-
     n, dtheta, det, valid = checked_factors(geometry, points, invalid=invalid)
     if norm == "2":
         sig = _eigen(n, dtheta, det, 1.0)  # eigenvalues of (J J^T)^-1 = 1 / sigma_J^2
@@ -159,35 +166,46 @@ def geometric_error(geometry: Geometry, points, eps_rad, *, invalid: str = "rais
     where the plane of the sphere centres is near vertical.
 
     ``backend``: ``"numpy"`` is the reference path below, ``"numba"`` the compiled kernels
-    of :mod:`deltalib.fast`, ``"auto"`` numba when installed; same results, same errors.
+    (:mod:`deltalib.backend`), ``"auto"`` numba when installed; same results, same errors.
     """
-    if backend != "numpy":
-        from . import fast
-        if fast.select(backend) == "numba":
-            return fast.geometric_error(geometry, points, eps_rad, invalid=invalid)
+    _check_mode(invalid)
     eps = _check_eps(eps_rad)
     P0 = as_points(points)
+    if _backend.select(backend) == "numba" and eps.ndim == 0:  # an eps per point: numpy
+        e = float(eps)
+        out, status, measure = _backend.kernels().map_values(
+            ERRORS, P0.reshape(-1, 3), geometry.a, geometry.b, geometry.R, geometry.r,
+            np.cos(e), np.sin(e))
+        shape = P0.shape[:-1]
+        res = ErrorBounds(*(x.reshape(shape) for x in out))
+        if invalid == "nan":
+            valid = (status == 0.0).reshape(shape)
+            return ErrorBounds(*(np.where(valid, x, np.nan) for x in res)), valid
+        raise_first(status, P0, geometry=geometry, measure=measure, eps=eps)
+        return res
+    P0u, Pc, status, measure = _corner_positions(geometry, P0, eps)
     if invalid == "raise":
-        checked_factors(geometry, P0)  # unreachable / singular P_0 raise here, by name
-        theta0 = ik(geometry, P0)
-    else:
-        _, _, _, ok = checked_factors(geometry, P0, invalid="nan")
-        P0 = np.where(ok[..., None], P0, geometry.home)
-        theta0 = ik(geometry, P0)
-    theta = theta0[..., None, :] + np.asarray(eps)[..., None, None] * CORNERS  # (..., 8, 3)
-    Pc, assembled = _fk_in_mode_of(geometry, theta, P0[..., None, :])
-    assembled = assembled.all(axis=-1)
-    if invalid == "raise":
-        if not assembled.all():
-            idx = first_bad_index(~assembled) if assembled.ndim else ()
-            raise AssemblyError(
-                f"point {P0[idx].tolist()}{' at index ' + str(idx) if idx else ''}: a corner of the "
-                f"input box theta_0 +/- {float(np.max(eps)):g} rad cannot assemble with {geometry}"
-            )
-        return _bounds_from_positions(P0, Pc)
-    valid = ok & assembled
-    res = _bounds_from_positions(P0, np.where(valid[..., None, None], Pc, np.nan))
+        raise_first(status, P0, geometry=geometry, measure=measure, eps=eps)
+        return _bounds_from_positions(P0u, Pc)
+    valid = status == 0
+    res = _bounds_from_positions(P0u, np.where(valid[..., None, None], Pc, np.nan))
     return ErrorBounds(*(np.where(valid, x, np.nan) for x in res)), valid
+
+
+def _corner_positions(geometry: Geometry, P0, eps):
+    """Algorithm 1 on the numpy path at validated points P0 (..., 3): ``(P0u, Pc, status,
+    measure)``, Pc (..., 8, 3) the corner positions about P0u, which is P0 with bad points
+    replaced by the home pose; status and measure as kinematics._pose_status, and
+    NO_ASSEMBLY for a regular point whose corners cannot all close."""
+    _, _, _, status, measure = _pose_status(geometry, P0)
+    ok = status == 0
+    P0u = P0 if ok.all() else np.where(ok[..., None], P0, geometry.home)
+    theta0 = ik(geometry, P0u)
+    theta = theta0[..., None, :] + np.asarray(eps)[..., None, None] * CORNERS  # (..., 8, 3)
+    Pc, assembled = _fk_in_mode_of(geometry, theta, P0u[..., None, :])
+    assembled = assembled.all(axis=-1)
+    status = np.where(ok & ~assembled, NO_ASSEMBLY, status).astype(np.int8)
+    return P0u, Pc, status, measure
 
 
 def first_order_error(geometry: Geometry, points, eps_rad) -> ErrorBounds:
@@ -239,18 +257,38 @@ def workspace_errors(geometry: Geometry, points, eps_rad, *, chunk: int = 65536,
     ``points`` (any shape (..., 3)), as floats.  These are u(eps), v(eps), w(eps) of
     eq. 5.1 when ``points`` is a grid of the prescribed workspace W_P.  Every point must
     be reachable and regular, and every corner must assemble (otherwise an error names
-    the first that is not).  Works in chunks to bound memory.  ``backend`` as in
-    :func:`geometric_error`; the numba path reduces in the kernel (``chunk`` unused) and,
-    for a grid (nx, ny, nz, 3) symmetric about y = 0, evaluates half of it."""
-    if backend != "numpy":
-        from . import fast
-        if fast.select(backend) == "numba":
-            return fast.workspace_errors(geometry, points, eps_rad, chunk=chunk)
-    P = as_points(points).reshape(-1, 3)
+    the first that is not, by its flat index in ``points``: unreachable points first, then
+    singular ones, then corners that cannot assemble; the exception's ``index`` is its n-d
+    index).  The numpy path works in chunks of ``chunk`` points to bound memory.
+    ``backend`` as in :func:`geometric_error`; the numba path reduces in the kernel and, for
+    a grid (nx, ny, nz, 3) symmetric about y = 0, evaluates half of it."""
+    if int(chunk) < 1:
+        raise DeltaError(f"chunk={chunk!r} must be a positive number of points")
+    if _backend.select(backend) == "numba":
+        P = np.ascontiguousarray(points, dtype=np.float64)
+        if P.ndim == 0 or P.shape[-1] != 3:
+            as_points(P)  # raises the InputError naming the shape
+        eps = _check_eps(eps_rad)
+        if eps.ndim == 0:
+            e = float(eps)
+            # finiteness is checked inside the kernel (a non-finite point has its own status)
+            red = _backend.kernels().reduce_values(
+                ERRORS, P, geometry.a, geometry.b, geometry.R, geometry.r, np.cos(e), np.sin(e))
+            raise_first(red.status, P, geometry=geometry, measure=red.measure, where=red.where,
+                        flat_message=True, eps=eps)
+            return ErrorBounds(*(float(v) for v in red.values))
+    P = as_points(points, flat=True)
+    eps = _check_eps(eps_rad)
+    flat = P.reshape(-1, 3)
+    status = np.zeros(len(flat), np.int8)
+    measure = np.zeros(len(flat))
     best = np.full(4, -np.inf)
-    for start in range(0, len(P), chunk):
-        e = geometric_error(geometry, P[start:start + chunk], eps_rad, backend="numpy")
-        best = np.maximum(best, [x.max() for x in e])
+    for start in range(0, len(flat), int(chunk)):
+        part = slice(start, start + int(chunk))
+        P0u, Pc, status[part], measure[part] = _corner_positions(geometry, flat[part], eps)
+        if not status[part].any():
+            best = np.maximum(best, [x.max() for x in _bounds_from_positions(P0u, Pc)])
+    raise_first(status, P, geometry=geometry, measure=measure, flat_message=True, eps=eps)
     return ErrorBounds(*(float(v) for v in best))
 
 
@@ -260,8 +298,6 @@ def boundary_distance(geometry: Geometry, center, directions, *, iters: int = 60
     ``directions`` (..., 3), by bisection on :func:`deltalib.workspace.inside`; length unit.
     Along each direction the first exit is found only if W is star-shaped about ``center``
     along it (the bracket starts at the reach a + b + R + r)."""
-    from .workspace import inside
-
     c = as_points(center, "center")
     if c.shape != (3,) or not inside(geometry, c):
         raise DeltaError(f"center {np.asarray(center).tolist()} must be one point inside W of {geometry}")

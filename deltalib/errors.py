@@ -1,13 +1,22 @@
-"""Exceptions raised by deltalib.
+"""Exceptions raised by deltalib, and the one function that raises them for bad points.
 
-Every error names the problem and the offending value (and, for arrays, the
-index of the first offending element), so that a caller never meets a silent
-NaN.  All of them derive from :class:`DeltaError`, itself a ``ValueError``.
+Every error names the problem and the offending value (and, for arrays, the index of the
+first offending element), so that a caller never meets a silent NaN.  All of them derive
+from :class:`DeltaError`, itself a ``ValueError``.
+
+Both backends compute a status per point (the codes of :mod:`deltalib.kernels.status`:
+ok, unreachable by leg i, singular of type I or II, cannot assemble, non-finite);
+:func:`raise_first` turns the first bad one into the exception.  The exception carries
+what it names as attributes: ``index`` (the n-d index of the point in the caller's array),
+``flat_index``, ``point``, ``kind``, ``leg`` and ``measure``.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from .kernels.status import (COLLINEAR, NO_ASSEMBLY, NONFINITE, OK, PRECEDENCE, SINGULAR_I,
+                             SINGULAR_II, SINGULAR_TOL, UNREACHABLE_1, UNREACHABLE_3)
 
 __all__ = [
     "DeltaError",
@@ -17,11 +26,31 @@ __all__ = [
     "AssemblyError",
     "SingularityError",
     "first_bad_index",
+    "raise_first",
+    "KINDS",
 ]
 
 
 class DeltaError(ValueError):
-    """Base class of every error deltalib raises on bad input."""
+    """Base class of every error deltalib raises on bad input.
+
+    Errors about one point of an array also carry, as attributes (None when not
+    applicable): ``index`` (tuple, the n-d index in the caller's array), ``flat_index``
+    (int, the same in C order), ``point`` (ndarray (3,): the point, or for forward
+    kinematics the actuated angles in radians), ``kind`` (one of :data:`KINDS`), ``leg``
+    (1, 2 or 3 for an unreachable point) and ``measure`` (h_i for an unreachable point,
+    the singularity measure for a singular one, the shortfall of b for legs that cannot
+    close)."""
+
+    def __init__(self, message: str = "", *, index=None, flat_index=None, point=None,
+                 kind=None, leg=None, measure=None):
+        super().__init__(message)
+        self.index = index
+        self.flat_index = flat_index
+        self.point = point
+        self.kind = kind
+        self.leg = leg
+        self.measure = measure
 
 
 class GeometryError(DeltaError):
@@ -44,7 +73,111 @@ class SingularityError(DeltaError):
     """A pose at (or numerically at) a type I or type II singularity."""
 
 
+#: The ``kind`` attribute of an error about a point, by status code.
+KINDS = {NONFINITE: "non-finite", UNREACHABLE_1: "unreachable", UNREACHABLE_1 + 1: "unreachable",
+         UNREACHABLE_3: "unreachable", SINGULAR_I: "singular type I",
+         SINGULAR_II: "singular type II", NO_ASSEMBLY: "cannot assemble",
+         COLLINEAR: "cannot assemble"}
+
+
 def first_bad_index(bad: np.ndarray) -> tuple[int, ...]:
     """Index (as a tuple) of the first True element of a boolean array."""
     idx = np.argwhere(np.asarray(bad))[0]
     return tuple(int(i) for i in idx)
+
+
+def _first(status, where):
+    """(position in ``status``, code) of the first bad status by :data:`PRECEDENCE`:
+    the smallest flat index within the first class present."""
+    for codes in PRECEDENCE:
+        mask = np.isin(status, codes)
+        if mask.any():
+            if where is None:
+                pos = int(np.argmax(mask))
+            else:
+                cand = np.flatnonzero(mask)
+                pos = int(cand[np.argmin(where[cand])])
+            return pos, int(status[pos])
+    return -1, OK
+
+
+def raise_first(status, points, *, geometry=None, measure=None, where=None, shape=None,
+                flat_message: bool = False, eps=None, name: str = "points",
+                subject: str = "point") -> None:
+    """Raise the error for the first bad point; return quietly if every status is OK.
+
+    Parameters
+    ----------
+    status : array_like of int
+        Status codes (:mod:`deltalib.kernels.status`), one per point in C order of the
+        caller's array, or, with ``where``, for the points of flat indices ``where`` only
+        (a reduction reports the first point of each kind it met).
+    points : ndarray (..., 3) or callable
+        The caller's points (or angles), or a function of the flat index giving one.
+    geometry : Geometry, named in the message.
+    measure : array_like of float, optional
+        Per status entry: h_i (unreachable), the singularity measure (singular), or the
+        shortfall of b (legs that cannot close, forward kinematics).
+    shape : tuple, optional
+        Shape of the caller's array of points, default ``points.shape[:-1]``.
+    flat_message : bool
+        Name the flat index ``(i,)`` in the message (the reductions over a point set)
+        instead of the n-d index; the exception carries both either way.
+    eps : float or array, optional
+        The actuator error of Algorithm 1: a point whose input box cannot assemble.
+    name : str
+        Name of the argument in the message for a non-finite value.
+    subject : {"point", "theta"}
+        ``"theta"`` for actuated angles (forward kinematics): named in degrees.
+
+    The first bad point is the first, in C order, of the first class present among:
+    non-finite, unreachable, singular (type I or II), cannot assemble.
+    """
+    status = np.asarray(status).reshape(-1)
+    if where is None and not status.any():
+        return
+    w = None if where is None else np.asarray(where).reshape(-1)
+    pos, code = _first(status, w)
+    if pos < 0:
+        return
+    flat = int(pos if w is None else w[pos])
+    if callable(points):
+        point = np.asarray(points(flat), float)
+        shape = () if shape is None else tuple(shape)
+    else:
+        arr = np.asarray(points, float)
+        shape = arr.shape[:-1] if shape is None else tuple(shape)
+        point = arr.reshape(-1, 3)[flat]
+    index = tuple(int(i) for i in np.unravel_index(flat, shape)) if shape else ()
+    shown = (flat,) if flat_message else index
+    at = f" at index {shown}" if shown else ""
+    leg = code - UNREACHABLE_1 + 1 if UNREACHABLE_1 <= code <= UNREACHABLE_3 else None
+    measured = leg is not None or code in (SINGULAR_I, SINGULAR_II) or (
+        subject == "theta" and code != NONFINITE)
+    value = float(np.asarray(measure).reshape(-1)[pos]) if measured and measure is not None else None
+    attrs = dict(index=index, flat_index=flat, point=point, kind=KINDS[code], leg=leg,
+                 measure=value)
+    if code == NONFINITE:
+        raise InputError(f"{name} contains NaN or inf{at}: {point.tolist()}", **attrs)
+    if leg is not None:
+        raise UnreachableError(
+            f"point {point.tolist()}{at} is outside the workspace of {geometry}: "
+            f"leg {leg} cannot reach it (h_{leg} = {value:.6g} > 0)", **attrs)
+    if code in (SINGULAR_I, SINGULAR_II):
+        what = ("type I (a leg stretched or folded)" if code == SINGULAR_I
+                else "type II (distal links parallel to one plane)")
+        raise SingularityError(
+            f"point {point.tolist()}{at} is at a {what} singularity of {geometry} "
+            f"(measure {value:.3g} <= {SINGULAR_TOL:g})", **attrs)
+    if subject == "theta":
+        # degrees as the user typed them: 12 significant digits undo the deg -> rad -> deg rounding
+        deg = [float(f"{v:.12g}") for v in np.rad2deg(point)]
+        if code == COLLINEAR:
+            raise AssemblyError(f"theta = {deg} deg{at}: the three sphere centres are collinear",
+                                **attrs)
+        raise AssemblyError(
+            f"theta = {deg} deg{at} cannot assemble with {geometry}: the legs' spheres do not "
+            f"meet (b is shorter than the circumradius of the centres by {value:.6g})", **attrs)
+    raise AssemblyError(
+        f"point {point.tolist()}{at}: a corner of the input box theta_0 +/- "
+        f"{float(np.max(eps)):g} rad cannot assemble with {geometry}", **attrs)

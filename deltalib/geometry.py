@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import GeometryError, InputError, first_bad_index
+from .errors import GeometryError, InputError, raise_first
+from .kernels.status import NONFINITE
 
 __all__ = ["Geometry", "PHI", "as_points", "as_angles"]
 
@@ -95,22 +96,22 @@ class Geometry:
         return Geometry(a=self.a * factor, b=self.b * factor, R=self.R * factor, r=self.r * factor)
 
 
-def _as_triples(values, name: str, what: str) -> np.ndarray:
+def _as_triples(values, name: str, what: str, flat: bool = False) -> np.ndarray:
     arr = np.asarray(values, dtype=float)
     if arr.ndim == 0 or arr.shape[-1] != 3:
         raise InputError(f"{name} must have shape (..., 3) ({what}); got shape {arr.shape}")
     bad = ~np.isfinite(arr)
     if bad.any():
-        idx = first_bad_index(bad.any(axis=-1)) if arr.ndim > 1 else ()
-        shown = arr[idx] if idx else arr
-        where = f" at index {idx}" if idx else ""
-        raise InputError(f"{name} contains NaN or inf{where}: {shown.tolist()}")
+        raise_first(np.where(bad.any(axis=-1), NONFINITE, 0), arr, name=name, flat_message=flat)
     return arr
 
 
-def as_points(points, name: str = "points") -> np.ndarray:
-    """Validate an (..., 3) array of end-effector positions (x, y, z), finite."""
-    return _as_triples(points, name, "x, y, z per point")
+def as_points(points, name: str = "points", *, flat: bool = False) -> np.ndarray:
+    """Validate an (..., 3) array of end-effector positions (x, y, z), finite.
+
+    A non-finite point raises :class:`InputError` naming its index: the n-d index, or with
+    ``flat`` the flat index ``(i,)`` (the reductions over a point set name that one)."""
+    return _as_triples(points, name, "x, y, z per point", flat)
 
 
 def as_angles(theta, name: str = "theta") -> np.ndarray:

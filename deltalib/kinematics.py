@@ -24,8 +24,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .errors import AssemblyError, DeltaError, SingularityError, UnreachableError, first_bad_index
+from .errors import DeltaError, raise_first
 from .geometry import E, Geometry, as_angles, as_points
+from .kernels.status import (COLLINEAR, COLLINEAR_TOL, NO_ASSEMBLY, REACH_TOL, SINGULAR_I,
+                             SINGULAR_II, SINGULAR_TOL, UNREACHABLE_1)
 
 __all__ = [
     "IKSolution",
@@ -40,8 +42,6 @@ __all__ = [
     "SINGULAR_TOL",
 ]
 
-#: Threshold below which a normalised singularity measure counts as singular.
-SINGULAR_TOL = 1e-9
 _INVALID_MODES = ("raise", "nan")
 
 
@@ -118,8 +118,17 @@ def _ik_roots(geometry: Geometry, u, v, w):
     t_b = np.where(q == 0.0, t_double, t_b)
     t = np.where(np.abs(t_a) < np.abs(t_b), t_a, t_b)
     # tolerance: points on the boundary (D = 0 up to rounding) are reachable
-    reachable = D >= -1e-12 * np.maximum(scale, 1e-300)
+    reachable = D >= -REACH_TOL * np.maximum(scale, 1e-300)
     return t, D, reachable & np.isfinite(t)
+
+
+def _reach_status(ok, D):
+    """Status (UNREACHABLE_i for the first leg i that cannot reach, else OK) and measure
+    (h_i = -D of that leg) per point, from the per-leg ``ok`` and D of :func:`_ik_roots`."""
+    leg = np.argmax(~ok, axis=-1)
+    status = np.where(ok.all(axis=-1), 0, UNREACHABLE_1 + leg).astype(np.int8)
+    measure = -np.take_along_axis(D, leg[..., None], axis=-1)[..., 0]
+    return status, measure
 
 
 def ik(geometry: Geometry, points, *, passive: bool = False, invalid: str = "raise"):
@@ -151,18 +160,12 @@ def ik(geometry: Geometry, points, *, passive: bool = False, invalid: str = "rai
     the - sign gives the mirror posture of the parallelogram with the same theta_1i.
     """
     _check_mode(invalid)
-    u, v, w = leg_coordinates(geometry, points)
+    P = as_points(points)
+    u, v, w = leg_coordinates(geometry, P)
     t, D, ok = _ik_roots(geometry, u, v, w)
     if invalid == "raise" and not ok.all():
-        bad = ~ok
-        idx = first_bad_index(bad.any(axis=-1)) if bad.ndim > 1 else ()
-        leg = int(np.argmax(bad[idx])) + 1
-        P = np.asarray(points, dtype=float)
-        where = f" at index {idx}" if idx else ""
-        raise UnreachableError(
-            f"point {P[idx].tolist()}{where} is outside the workspace of {geometry}: "
-            f"leg {leg} cannot reach it (h_{leg} = {-D[idx][leg - 1]:.6g} > 0)"
-        )
+        status, measure = _reach_status(ok, D)
+        raise_first(status, P, geometry=geometry, measure=measure)
     theta1 = 2.0 * np.arctan(t)
     if passive:
         a, b = geometry.a, geometry.b
@@ -227,20 +230,13 @@ def fk(geometry: Geometry, theta, *, invalid: str = "raise"):
     with np.errstate(divide="ignore", invalid="ignore"):
         q0 = q0 / dd[..., None]
         h2 = (geometry.b**2 - np.einsum("...k,...k->...", q0, q0)) / dd
-    degenerate = ~(dd > 1e-24 * geometry.a**4)
+    degenerate = ~(dd > COLLINEAR_TOL * geometry.a**4)
     ok = ~degenerate & (h2 >= 0.0)
     if invalid == "raise" and not ok.all():
-        idx = first_bad_index(~ok) if ok.ndim else ()
-        where = f" at index {idx}" if idx else ""
-        # degrees as the user typed them: 12 significant digits undo the deg -> rad -> deg rounding
-        deg = [float(f"{v:.12g}") for v in np.rad2deg(th[idx])]
-        if bool(np.asarray(degenerate)[idx]):
-            raise AssemblyError(f"theta = {deg} deg{where}: the three sphere centres are collinear")
-        raise AssemblyError(
-            f"theta = {deg} deg{where} cannot assemble with {geometry}: "
-            f"the legs' spheres do not meet (b is shorter than the circumradius of the centres "
-            f"by {np.sqrt(-h2[idx] * dd[idx]) if h2[idx] < 0 else 0:.6g})"
-        )
+        status = np.where(degenerate, COLLINEAR, np.where(ok, 0, NO_ASSEMBLY))
+        with np.errstate(invalid="ignore"):
+            short = np.where(h2 < 0, np.sqrt(np.maximum(-h2 * dd, 0.0)), 0.0)  # b's shortfall
+        raise_first(status, th, geometry=geometry, measure=short, name="theta", subject="theta")
     sign = np.where(d[..., 2] >= 0.0, 1.0, -1.0)
     step = sign * np.sqrt(np.maximum(h2, 0.0))
     P = S[..., 0, :] + q0 + step[..., None] * d
@@ -299,6 +295,37 @@ def singularity_measures(geometry: Geometry, points):
     return np.min(np.abs(dtheta), axis=-1) / geometry.a, np.abs(det)
 
 
+def _pose_status(geometry: Geometry, P):
+    """Factors, status and measure at validated points P (..., 3): the numpy reference of
+    the kernels' pose.
+
+    Returns ``(n, dtheta, det, status, measure)``: n (..., 3, 3), dtheta (..., 3) and det
+    (...,) as :func:`checked_factors`, evaluated at the home pose where P is unreachable;
+    status (..., int8) UNREACHABLE_i (measure h_i), SINGULAR_I (measure the type I measure
+    of :func:`singularity_measures`), SINGULAR_II (the type II measure) when that measure
+    is at most ``SINGULAR_TOL``, else OK."""
+    u, v, w = leg_coordinates(geometry, P)
+    t, D, ok = _ik_roots(geometry, u, v, w)
+    reach = ok.all(axis=-1)
+    if reach.all():
+        theta1 = 2.0 * np.arctan(t)
+    else:
+        theta1 = np.where(reach[..., None], 2.0 * np.arctan(t), 0.0)
+        P = np.where(reach[..., None], P, geometry.home)
+    n, dtheta = jacobian_factors(geometry, P, theta1)
+    det = _det_rows(n)
+    type1 = np.min(np.abs(dtheta), axis=-1) / geometry.a
+    type2 = np.abs(det)
+    regular1, regular2 = type1 > SINGULAR_TOL, type2 > SINGULAR_TOL
+    status = np.where(regular1, np.where(regular2, 0, SINGULAR_II), SINGULAR_I).astype(np.int8)
+    measure = np.where(regular1, type2, type1)
+    if not reach.all():
+        rs, rm = _reach_status(ok, D)
+        status = np.where(reach, status, rs)
+        measure = np.where(reach, measure, rm)
+    return n, dtheta, det, status, measure
+
+
 def checked_factors(geometry: Geometry, points, *, invalid: str = "raise"):
     """Distal-link unit vectors, J_theta diagonal and det Jp at points, with checks.
 
@@ -306,37 +333,18 @@ def checked_factors(geometry: Geometry, points, *, invalid: str = "raise"):
     boolean ``valid`` (...,).  With ``invalid="raise"`` an unreachable point raises
     :class:`UnreachableError` and a pose whose type I or type II measure (see
     :func:`singularity_measures`) is at most ``SINGULAR_TOL`` raises
-    :class:`SingularityError`; ``valid`` is then all True.  With ``invalid="nan"`` such
-    points are evaluated at the home pose instead and flagged False in ``valid``; callers
-    must mask them.  This is the one place where poses are checked for the Jacobian,
-    stiffness and error models.
+    :class:`SingularityError` (unreachable points are reported first, wherever they are);
+    ``valid`` is then all True.  With ``invalid="nan"`` such points are evaluated at the
+    home pose instead and flagged False in ``valid``; callers must mask them.  This is the
+    one place where poses are checked for the Jacobian, stiffness and error models.
     """
     _check_mode(invalid)
     P = as_points(points)
-    if invalid == "nan":
-        theta1, ok = ik(geometry, P, invalid="nan")
-        P = np.where(ok[..., None], P, geometry.home)
-        theta1 = np.where(ok[..., None], theta1, 0.0)
-    else:
-        theta1 = ik(geometry, P)
-        ok = np.ones(P.shape[:-1], dtype=bool)
-    n, dtheta = jacobian_factors(geometry, P, theta1)
-    det = _det_rows(n)
-    type1 = np.min(np.abs(dtheta), axis=-1) / geometry.a
-    type2 = np.abs(det)
-    regular = (type1 > SINGULAR_TOL) & (type2 > SINGULAR_TOL)
-    if invalid == "raise" and not regular.all():
-        idx = first_bad_index(~regular) if regular.ndim else ()
-        where = f" at index {idx}" if idx else ""
-        if type1[idx] <= SINGULAR_TOL:
-            kind, value = "type I (a leg stretched or folded)", type1[idx]
-        else:
-            kind, value = "type II (distal links parallel to one plane)", type2[idx]
-        raise SingularityError(
-            f"point {P[idx].tolist()}{where} is at a {kind} singularity of {geometry} "
-            f"(measure {value:.3g} <= {SINGULAR_TOL:g})"
-        )
-    return n, dtheta, det, ok & regular
+    n, dtheta, det, status, measure = _pose_status(geometry, P)
+    if invalid == "raise":
+        raise_first(status, P, geometry=geometry, measure=measure)
+        return n, dtheta, det, np.ones(P.shape[:-1], dtype=bool)
+    return n, dtheta, det, status == 0
 
 
 def _det_rows(n):

@@ -12,6 +12,10 @@ kappa_s = 1 / sigma_min (eq. 3.8) and the condition index eta_s = sigma_min / si
 (eq. 3.10); over a set of points, kappa_s^W = max kappa_s (eq. 3.9) and
 eta_s^W = min eta_s (eq. 3.11).
 
+The numpy functions here are the reference path; :func:`stiffness_indices`,
+:func:`workspace_indices` and :func:`grid_indices` validate their inputs and then run either
+it or the compiled kernels (:mod:`deltalib.kernels`), as :mod:`deltalib.backend` selects.
+
 Units: with lengths in L and angles in radians, K has units k / L^2 (k per rad^2 times
 rad^2 per L^2), so kappa_s scales with L^2: the same robot in mm has a stiffness index 100
 times the one in cm.  eta_s is scale-free.
@@ -23,9 +27,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .errors import DeltaError, InputError
-from .geometry import Geometry
-from .kinematics import _check_mode, checked_factors
+from . import backend as _backend
+from .errors import DeltaError, InputError, raise_first
+from .geometry import Geometry, as_points
+from .kernels.status import STIFFNESS
+from .kinematics import _check_mode, _pose_status, checked_factors
 
 __all__ = [
     "stiffness_matrix",
@@ -158,13 +164,22 @@ def stiffness_indices(geometry: Geometry, points, *, k: float = 1.0, invalid: st
     Returns ``(kappa_s, eta_s)``, each shape (...,); kappa_s in length^2 / k, eta_s in
     (0, 1].  Smaller kappa_s means stiffer; eta_s = 1 is an isotropic pose.
     ``invalid="nan"`` returns ``(kappa_s, eta_s, valid)``.  ``backend``: ``"numpy"`` is
-    the reference path below, ``"numba"`` the compiled kernels of :mod:`deltalib.fast`,
+    the reference path below, ``"numba"`` the compiled kernels (:mod:`deltalib.backend`),
     ``"auto"`` numba when installed; same results, same errors.
     """
-    if backend != "numpy":
-        from . import fast
-        if fast.select(backend) == "numba":
-            return fast.stiffness_indices(geometry, points, k=k, invalid=invalid)
+    if _backend.select(backend) == "numba":
+        _check_mode(invalid)
+        k = _check_k(k)
+        P = as_points(points)
+        (kappa, eta), status, measure = _backend.kernels().map_values(
+            STIFFNESS, P.reshape(-1, 3), *_abrr(geometry), k)
+        shape = P.shape[:-1]
+        if invalid == "nan":
+            valid = status == 0.0
+            kappa, eta = np.where(valid, kappa, np.nan), np.where(valid, eta, np.nan)
+            return kappa.reshape(shape), eta.reshape(shape), valid.reshape(shape)
+        raise_first(status, P, geometry=geometry, measure=measure)
+        return kappa.reshape(shape), eta.reshape(shape)
     out = stiffness_eigenvalues(geometry, points, k=k, invalid=invalid)
     sig, valid = (out, None) if invalid == "raise" else out
     kappa = 1.0 / sig[..., 0]
@@ -172,18 +187,32 @@ def stiffness_indices(geometry: Geometry, points, *, k: float = 1.0, invalid: st
     return (kappa, eta) if valid is None else (kappa, eta, valid)
 
 
+def _abrr(geometry: Geometry):
+    return geometry.a, geometry.b, geometry.R, geometry.r
+
+
 def workspace_indices(geometry: Geometry, points, *, k: float = 1.0, backend: str = "auto"):
     """Workspace figures over a point set: ``(kappa_W, eta_W)`` = (max kappa_s, min eta_s)
     (eqs. 3.9, 3.11).  Every point must be reachable and regular (otherwise an error
-    names the first that is not).  ``backend`` as in :func:`stiffness_indices`; the numba
-    path reduces in the kernel and, for a grid (nx, ny, nz, 3) symmetric about y = 0,
-    evaluates half of it (see :mod:`deltalib.fast`)."""
-    if backend != "numpy":
-        from . import fast
-        if fast.select(backend) == "numba":
-            return fast.workspace_indices(geometry, points, k=k)
-    kappa, eta = stiffness_indices(geometry, np.reshape(points, (-1, 3)), k=k, backend="numpy")
-    return float(kappa.max()), float(eta.min())
+    names the first that is not, by its flat index; the exception's ``index`` is its
+    n-d index).  ``backend`` as in :func:`stiffness_indices`; the numba path reduces in the
+    kernel and, for a grid (nx, ny, nz, 3) symmetric about y = 0, evaluates half of it
+    (see :mod:`deltalib.kernels.grids`)."""
+    k = _check_k(k)
+    if _backend.select(backend) == "numba":
+        P = np.ascontiguousarray(points, dtype=np.float64)
+        if P.ndim == 0 or P.shape[-1] != 3:
+            as_points(P)  # raises the InputError naming the shape
+        # finiteness is checked inside the kernel (a non-finite point has its own status)
+        red = _backend.kernels().reduce_values(STIFFNESS, P, *_abrr(geometry), k)
+        raise_first(red.status, P, geometry=geometry, measure=red.measure, where=red.where,
+                    flat_message=True)
+        return float(red.values[0]), float(red.values[1])
+    P = as_points(points, flat=True)
+    n, dtheta, det, status, measure = _pose_status(geometry, P)
+    raise_first(status, P, geometry=geometry, measure=measure, flat_message=True)
+    sig = _eigen(n, dtheta, det, k)
+    return float((1.0 / sig[..., 0]).max()), float((sig[..., 0] / sig[..., 2]).min())
 
 
 def grid_indices(geometry: Geometry, xs, ys, zs, *, k: float = 1.0, backend: str = "auto",
@@ -204,14 +233,22 @@ def grid_indices(geometry: Geometry, xs, ys, zs, *, k: float = 1.0, backend: str
         if v.ndim != 1 or v.size == 0 or not np.all(np.isfinite(v)):
             raise InputError(f"grid axis {name} must be a non-empty 1-D array of finite values; "
                              f"got shape {v.shape}")
-    if backend != "numpy":
-        from . import fast
-        if fast.select(backend) == "numba":
-            res = fast.grid_indices(geometry, *axes, k=_check_k(k))
-            if res is not None:
-                return res if invalid == "raise" else (*res, True)
+    k = _check_k(k)
+    if _backend.select(backend) == "numba":
+        red = _backend.kernels().reduce_axes(STIFFNESS, *axes, *_abrr(geometry), k)
+        if len(red.status):
             if invalid == "nan":
                 return np.nan, np.nan, False
+            shape = tuple(v.size for v in axes)
+
+            def point(flat):
+                i, j, m = np.unravel_index(flat, shape)
+                return [axes[0][i], axes[1][j], axes[2][m]]
+
+            raise_first(red.status, point, geometry=geometry, measure=red.measure,
+                        where=red.where, shape=shape, flat_message=True)
+        res = float(red.values[0]), float(red.values[1])
+        return res if invalid == "raise" else (*res, True)
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
     if invalid == "raise":
         return workspace_indices(geometry, grid, k=k, backend="numpy")

@@ -1,4 +1,4 @@
-"""The compiled path (deltalib.fast) against the numpy reference path.
+"""The compiled kernels (deltalib.kernels, the numba backend) against the numpy reference path.
 
 Every comparison runs both backends on the same input: random geometries within the
 case study's side constraints and random regular points of their workspaces, grids of
@@ -8,21 +8,28 @@ the full grid, including grids built to defeat it.
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 
-from deltalib import fast
+from deltalib import backend
 from deltalib.accuracy import geometric_error, workspace_errors
 from deltalib.errors import (AssemblyError, DeltaError, SingularityError, UnreachableError)
 from deltalib.geometry import Geometry
-from deltalib.kinematics import checked_factors, fk
+from deltalib.kinematics import SINGULAR_TOL, checked_factors, fk
 from deltalib.stiffness import stiffness_indices, workspace_indices
 from deltalib.workspace import box_grid, inside
 
-pytestmark = pytest.mark.skipif(not fast.HAVE_NUMBA, reason="numba is not installed")
+pytestmark = pytest.mark.skipif(not backend.HAVE_NUMBA, reason="numba is not installed")
+if backend.HAVE_NUMBA:
+    from deltalib.kernels import drivers, point
+
+
+def mirror_rows(g, points):
+    return drivers.mirror_rows(points, g.a, g.b, g.R, g.r)
 
 
 def _rounding_mode() -> int:
@@ -103,7 +110,7 @@ def test_geometric_error_equals_numpy_on_random_geometries(seed):
 def test_auto_is_numba_and_gives_the_same_numbers():
     rng = np.random.default_rng(7)
     P = regular_points(CASE, 50, rng)
-    assert fast.select("auto") == "numba"
+    assert backend.select("auto") == "numba"
     for x, y in zip(stiffness_indices(CASE, P), stiffness_indices(CASE, P, backend="numba")):
         np.testing.assert_array_equal(x, y)
 
@@ -124,7 +131,7 @@ def test_eigenvalues_where_two_coincide():
 def test_cos_third_acos_against_numpy_trig():
     # the polynomial-plus-Newton cos(acos(rr)/3) of the eigenvalue cubic
     rr = np.linspace(0.0, 1.0, 4001)
-    got = np.array([fast._cos_third_acos(x) for x in rr])
+    got = np.array([point.cos_third_acos(x) for x in rr])
     ref = np.cos(np.arccos(rr) / 3.0)
     assert np.max(np.abs(got - ref) / ref) < 5e-16
 
@@ -139,7 +146,7 @@ def test_joint_angles_agree_with_ik_through_the_pose():
         P = regular_points(g, 100, rng)
         theta = ik(g, P)
         for p, th in zip(P, theta):
-            pose = fast._pose(p[0], p[1], p[2], g.a, g.b, g.R, g.r)
+            pose = point.pose(p[0], p[1], p[2], g.a, g.b, g.R, g.r)
             assert pose[0] == 0.0
             cs = np.array(pose[1:7]).reshape(3, 2)
             np.testing.assert_allclose(cs[:, 0], np.cos(th), rtol=0, atol=4e-16)
@@ -187,7 +194,7 @@ def test_reductions_on_a_y_symmetric_box_use_half_the_grid(n):
     ref_s = workspace_indices(CASE, grid, backend="numpy")
     ref_e = workspace_errors(CASE, grid, EPS, backend="numpy")
     for pts in (grid, grid.reshape(-1, 3)):  # the grid, and the same points flattened
-        assert fast.mirror_rows(CASE, pts) == half < npts
+        assert mirror_rows(CASE, pts) == half < npts
         assert_rel(workspace_indices(CASE, pts, backend="numba"), ref_s)
         assert_rel(workspace_errors(CASE, pts, EPS, backend="numba"), ref_e)
     # and the half agrees with the maxima over the full grid evaluated point by point
@@ -197,8 +204,8 @@ def test_reductions_on_a_y_symmetric_box_use_half_the_grid(n):
 
 def test_reductions_off_centre_in_y_use_the_whole_grid():
     grid = box_grid((40, 40, 30), CASE.home + [0.0, 3.0, 0.0], (6, 8, 5))
-    assert fast.mirror_rows(CASE, grid) == grid[..., 0].size
-    assert fast.mirror_rows(CASE, grid.reshape(-1, 3)) == grid[..., 0].size
+    assert mirror_rows(CASE, grid) == grid[..., 0].size
+    assert mirror_rows(CASE, grid.reshape(-1, 3)) == grid[..., 0].size
     assert_rel(workspace_indices(CASE, grid, backend="numba"), workspace_indices(CASE, grid, backend="numpy"))
     assert_rel(workspace_errors(CASE, grid, EPS, backend="numba"),
                workspace_errors(CASE, grid, EPS, backend="numpy"))
@@ -217,7 +224,7 @@ def test_a_grid_symmetric_except_one_point_is_evaluated_in_full():
     ref = workspace_indices(CASE, grid, backend="numpy")
     kappa, _ = stiffness_indices(CASE, grid, backend="numpy")
     assert np.unravel_index(np.argmax(kappa), kappa.shape) == (2, 6, 2)  # the moved point sets the max
-    assert fast.mirror_rows(CASE, grid) == grid[..., 0].size
+    assert mirror_rows(CASE, grid) == grid[..., 0].size
     assert_rel(workspace_indices(CASE, grid, backend="numba"), ref)
     assert_rel(workspace_errors(CASE, grid, EPS, backend="numba"),
                workspace_errors(CASE, grid, EPS, backend="numpy"))
@@ -226,7 +233,7 @@ def test_a_grid_symmetric_except_one_point_is_evaluated_in_full():
 def test_unstructured_points_are_evaluated_in_full():
     rng = np.random.default_rng(9)
     P = regular_points(CASE, 500, rng)
-    assert fast.mirror_rows(CASE, P) == len(P)
+    assert mirror_rows(CASE, P) == len(P)
     assert_rel(workspace_indices(CASE, P, backend="numba"), workspace_indices(CASE, P, backend="numpy"))
     assert_rel(workspace_errors(CASE, P, EPS, backend="numba"),
                workspace_errors(CASE, P, EPS, backend="numpy"))
@@ -250,12 +257,39 @@ def _outcome(f, *args, **kw):
         return (type(exc), str(exc))
 
 
+def _error(f, *args, **kw):
+    try:
+        f(*args, **kw)
+    except DeltaError as exc:
+        return exc
+    raise AssertionError("expected an error")
+
+
+_MEASURE = re.compile(r"\(measure [^ ]+ <= ")
+
+
 def _same_error(f, *args, **kw):
-    a = _outcome(f, *args, backend="numpy", **kw)
-    b = _outcome(f, *args, backend="numba", **kw)
-    assert a[0] != "ok", "expected an error"
-    assert a == b
-    return a[0]
+    """Both backends raise the same error: same class, same message and attributes.
+
+    Each backend reports the measure it computed itself (nothing is evaluated again to
+    word the error).  At a singular point that measure is rounding noise (a leg stretched
+    to the last bit: about 1e-16), different in the two paths' arithmetic, so the message
+    is compared without its digits, and both measures must be below the tolerance."""
+    a = _error(f, *args, backend="numpy", **kw)
+    b = _error(f, *args, backend="numba", **kw)
+    assert type(a) is type(b)
+    if isinstance(a, SingularityError):
+        assert _MEASURE.sub("(measure # <= ", str(a)) == _MEASURE.sub("(measure # <= ", str(b))
+        assert a.measure <= SINGULAR_TOL and b.measure <= SINGULAR_TOL
+    else:
+        assert str(a) == str(b)
+        assert a.measure == b.measure or (a.measure is not None and np.isnan(a.measure)
+                                           and np.isnan(b.measure))
+    for name in ("index", "flat_index", "kind", "leg"):
+        assert getattr(a, name) == getattr(b, name), name
+    if a.point is not None:
+        np.testing.assert_array_equal(a.point, b.point)
+    return type(a)
 
 
 def _non_assembling(g: Geometry, eps: float) -> np.ndarray:
@@ -295,13 +329,16 @@ def test_bad_points_raise_the_same_named_errors():
     assert _same_error(stiffness_indices, g, P) is UnreachableError
     assert _same_error(workspace_indices, g, P) is UnreachableError
     assert _same_error(workspace_errors, g, P, EPS) is UnreachableError
-    # ... except by the chunked numpy reduction, which stops at the first chunk holding a bad
-    # point (the singular one at index 3 here) and names the index within the chunk: the
-    # fast path reports the same
-    assert _same_error(workspace_errors, g, P, EPS, chunk=7) is SingularityError
+    # ... also by the chunked numpy reduction, whose chunks do not change which point is
+    # named, nor its index (the flat index in the whole input, not within a chunk)
+    exc = _error(workspace_errors, g, P, EPS, chunk=7, backend="numpy")
+    assert type(exc) is UnreachableError and "at index (15,)" in str(exc)
+    assert _same_error(workspace_errors, g, P, EPS, chunk=7) is UnreachableError
     P[3], P[15] = good[3], boundary
-    kind, msg = _outcome(workspace_errors, g, P, EPS, chunk=7, backend="numba")
-    assert kind is SingularityError and "at index (1,)" in msg
+    for b in ("numpy", "numba"):
+        exc = _error(workspace_errors, g, P, EPS, chunk=7, backend=b)
+        assert type(exc) is SingularityError and "at index (15,)" in str(exc)
+        assert exc.index == (15,) and exc.flat_index == 15
     assert _same_error(workspace_errors, g, P, EPS, chunk=7) is SingularityError
 
 
@@ -344,8 +381,8 @@ def test_array_eps_goes_to_the_reference_path():
 
 # --- the backend switch -------------------------------------------------------------------
 def test_backend_names():
-    assert fast.select("numpy") == "numpy"
-    assert fast.select("numba") == "numba"
+    assert backend.select("numpy") == "numpy"
+    assert backend.select("numba") == "numba"
     with pytest.raises(DeltaError, match="backend='cuda'"):
         stiffness_indices(CASE, CASE.home, backend="cuda")
     with pytest.raises(DeltaError, match="backend='fast'"):
@@ -353,10 +390,10 @@ def test_backend_names():
 
 
 def test_without_numba_auto_is_numpy(monkeypatch):
-    monkeypatch.setattr(fast, "HAVE_NUMBA", False)
-    assert fast.select("auto") == "numpy"
+    monkeypatch.setattr(backend, "HAVE_NUMBA", False)
+    assert backend.select("auto") == "numpy"
     with pytest.raises(DeltaError, match="numba package"):
-        fast.select("numba")
+        backend.select("numba")
 
 
 def test_importing_deltalib_loads_neither_numba_nor_the_kernels():
@@ -364,7 +401,7 @@ def test_importing_deltalib_loads_neither_numba_nor_the_kernels():
             "from deltalib.stiffness import stiffness_indices\n"
             "g = deltalib.Geometry(a=30, b=70, R=20, r=10)\n"
             "stiffness_indices(g, g.home, backend='numpy')\n"
-            "print('numba' in sys.modules, 'deltalib.fast' in sys.modules)\n")
+            "print('numba' in sys.modules, 'deltalib.kernels.drivers' in sys.modules)\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
 

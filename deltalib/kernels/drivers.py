@@ -1,0 +1,231 @@
+"""The parallel drivers of the kernels, and the Python entry points the models call.
+
+Two compiled drivers serve every per-point evaluation of :mod:`.point`:
+
+* :func:`map_points` -- one value set per point (maps, the ``invalid="nan"`` mode);
+* :func:`reduce_points` -- the maxima (or minima) over a point set, reduced inside the
+  kernel block by block, so that no per-point array is built and each block's points stay
+  in cache (the workspace figures of eqs. 3.9, 3.11 and the u, v, w of eq. 5.1).
+
+Both split the points into ``nblocks`` blocks run on numba's threads (``prange``), each
+block in chunks of ``CHUNK`` = 256 points gathered into scratch arrays; both dispatch on
+the integer ``kind`` of :func:`.point.eval_chunk`, so that one compiled driver, cached on
+disk, serves every kind.  Every point gets a status (:mod:`.status`); the reduction keeps,
+per block, the first flat index of each class of bad status with its code and measure, so
+that the caller can name the first bad point without evaluating anything again.
+
+Inputs are raw: floats (a, b, R, r) and C-contiguous float64 arrays.  Imports numpy,
+math and its siblings.
+"""
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .grids import (MIRROR_TOL, as_grid, axis_mirrored, gather_axes, gather_grid,
+                    gather_points)
+from .jit import jit, pjit, prange, threads
+from .point import eval_chunk
+from .status import CHUNK, ERRORS, NONFINITE, NVALUES, SINGULAR_II, STIFFNESS, UNREACHABLE_3
+
+__all__ = ["STIFFNESS", "ERRORS", "map_points", "reduce_points", "map_values",
+           "reduce_values", "reduce_axes", "mirror_rows", "threads", "Reduction"]
+
+_NF = float(NONFINITE)
+_U3 = float(UNREACHABLE_3)
+_S2 = float(SINGULAR_II)
+
+
+@pjit
+def map_points(P, kind, a, b, R, r, p0, p1, OUT, S, M, nblocks):
+    """Evaluate ``kind`` at every point of P (n, 3): values into the rows of OUT
+    (nvalues, n), status into S (n,) and measure into M (n,)."""
+    n = P.shape[0]
+    nout = OUT.shape[0]
+    j2 = min(2, nout - 1)  # a kind with fewer values never writes rows 2 and 3
+    j3 = min(3, nout - 1)
+    for blk in prange(nblocks):
+        X, Y, Z = np.empty(CHUNK), np.empty(CHUNK), np.empty(CHUNK)
+        p = blk * n // nblocks
+        end = (blk + 1) * n // nblocks
+        while p < end:
+            m = min(CHUNK, end - p)
+            gather_points(P, p, m, X, Y, Z)
+            eval_chunk(kind, X, Y, Z, m, a, b, R, r, p0, p1, OUT[0, p:p + m], OUT[1, p:p + m],
+                       OUT[j2, p:p + m], OUT[j3, p:p + m], S[p:p + m], M[p:p + m])
+            p += m
+
+
+@jit
+def _class(code):
+    """Precedence class of a bad status: 0 non-finite, 1 unreachable, 2 singular, 3 assembly."""
+    if code == _NF:
+        return 0
+    if code <= _U3:
+        return 1
+    if code <= _S2:
+        return 2
+    return 3
+
+
+@jit
+def _note_first(S, M, IDX, n, first, fcode, fmeas, blk):
+    """Record in first[blk] the smallest flat index of each class of bad status of a chunk,
+    with its code and measure."""
+    for c in range(n):
+        code = S[c]
+        if code != 0.0:
+            cls = _class(code)
+            if first[blk, cls] < 0 or IDX[c] < first[blk, cls]:
+                first[blk, cls] = IDX[c]
+                fcode[blk, cls] = code
+                fmeas[blk, cls] = M[c]
+
+
+@pjit
+def reduce_points(G, xs, ys, zs, from_axes, nj, check, kind, a, b, R, r, p0, p1, sense,
+                  nblocks):
+    """Reduce ``kind`` over the points G[:, :nj] of a grid G (nx, ny, nz, 3), or with
+    ``from_axes`` over xs x ys[:nj] x zs (G unused), skipping bad points.
+
+    ``sense[j]`` is +1 to take the maximum of value j, -1 for its minimum (the maximum of
+    -v: negation is exact).  ``check``: verify that row ny-1-j of G mirrors row j.
+    Returns per block: the reduced values (nblocks, nvalues) times ``sense``; [mirror
+    mismatch, largest coordinate]; and, per class of bad status (non-finite, unreachable,
+    singular, assembly), the first flat index (-1: none), its code and its measure."""
+    if from_axes:
+        nx, nz = xs.shape[0], zs.shape[0]
+    else:
+        nx, nz = G.shape[0], G.shape[2]
+    nout = sense.shape[0]
+    total = nx * nj * nz
+    best = np.empty((nblocks, nout))
+    diag = np.zeros((nblocks, 2))
+    first = np.full((nblocks, 4), -1, np.int64)
+    fcode = np.zeros((nblocks, 4))
+    fmeas = np.zeros((nblocks, 4))
+    for blk in prange(nblocks):
+        X, Y, Z = np.empty(CHUNK), np.empty(CHUNK), np.empty(CHUNK)
+        V = np.empty((4, CHUNK))
+        S, M = np.empty(CHUNK), np.empty(CHUNK)
+        IDX = np.empty(CHUNK, np.int64)
+        acc = np.full(4, -math.inf)
+        worst, big = 0.0, 0.0
+        p = blk * total // nblocks
+        end = (blk + 1) * total // nblocks
+        while p < end:
+            n = min(CHUNK, end - p)
+            if from_axes:
+                gather_axes(xs, ys, zs, p, n, nj, X, Y, Z, IDX)
+            else:
+                w, bg, nf = gather_grid(G, p, n, nj, check, X, Y, Z, IDX)
+                worst, big = max(worst, w), max(big, bg)
+                if nf >= 0 and (first[blk, 0] < 0 or nf < first[blk, 0]):
+                    first[blk, 0] = nf
+                    fcode[blk, 0] = _NF
+                    fmeas[blk, 0] = math.nan
+            eval_chunk(kind, X, Y, Z, n, a, b, R, r, p0, p1, V[0], V[1], V[2], V[3], S, M)
+            for j in range(nout):
+                s = sense[j]
+                aj = acc[j]
+                for c in range(n):
+                    aj = max(aj, s * V[j, c] if S[c] == 0.0 else -math.inf)
+                acc[j] = aj
+            nbad = 0.0
+            for c in range(n):
+                nbad += 0.0 if S[c] == 0.0 else 1.0
+            if nbad > 0.0:
+                _note_first(S, M, IDX, n, first, fcode, fmeas, blk)
+            p += n
+        for j in range(nout):
+            best[blk, j] = acc[j]
+        diag[blk, 0], diag[blk, 1] = worst, big
+    return best, diag, first, fcode, fmeas
+
+
+# ---------------------------------------------------------------------------------------
+# Python entry points
+# ---------------------------------------------------------------------------------------
+
+#: Sense of the reduction of each value, by kind: kappa_s max, eta_s min; the errors max.
+SENSE = {STIFFNESS: np.array([1.0, -1.0]), ERRORS: np.ones(4)}
+_NO_GRID = np.empty((0, 0, 0, 3))
+_NO_AXIS = np.empty(0)
+
+
+def nblocks(total: int) -> int:
+    """Blocks of a driver: 8 per thread (load balance), at least one chunk each."""
+    return max(1, min(8 * threads(), -(-total // CHUNK)))
+
+
+def map_values(kind: int, P, a, b, R, r, p0, p1=0.0):
+    """``kind`` at the points P (n, 3): (values (nvalues, n), status (n,), measure (n,)),
+    status as floats holding the codes of :mod:`.status`."""
+    P = np.ascontiguousarray(P, dtype=np.float64)
+    n = P.shape[0]
+    out, S, M = np.empty((NVALUES[kind], n)), np.empty(n), np.empty(n)
+    map_points(P, kind, float(a), float(b), float(R), float(r), float(p0), float(p1), out, S, M,
+               nblocks(n))
+    return out, S, M
+
+
+class Reduction(NamedTuple):
+    """Result of :func:`reduce_values` and :func:`reduce_axes`.
+
+    ``values`` (nvalues,): the maxima (minima where the sense is -1) over the good points;
+    ``status``, ``where``, ``measure``: the first bad point of each class met (code, flat
+    index, measure), empty when every point is good; ``evaluated``: how many points were
+    evaluated (half a y-symmetric grid)."""
+
+    values: np.ndarray
+    status: np.ndarray
+    where: np.ndarray
+    measure: np.ndarray
+    evaluated: int
+
+
+def _result(kind, best, first, fcode, fmeas, evaluated) -> Reduction:
+    values = SENSE[kind] * best.max(axis=0)
+    has = first >= 0
+    return Reduction(values, fcode[has], first[has], fmeas[has], evaluated)
+
+
+def reduce_values(kind: int, points, a, b, R, r, p0, p1=0.0) -> Reduction:
+    """Reduce ``kind`` over points (..., 3), C-contiguous float64, finite or not (a
+    non-finite point gets the status NONFINITE).  A grid whose y-rows mirror each other is
+    evaluated over its first half, checked point by point (:mod:`.grids`)."""
+    G, maybe = as_grid(points)
+    ny = G.shape[1]
+    g = (float(a), float(b), float(R), float(r), float(p0), float(p1))
+    for half in ((True, False) if maybe else (False,)):
+        nj = (ny + 1) // 2 if half else ny
+        total = G.shape[0] * nj * G.shape[2]
+        best, diag, first, fcode, fmeas = reduce_points(
+            G, _NO_AXIS, _NO_AXIS, _NO_AXIS, False, nj, half, kind, *g, SENSE[kind],
+            nblocks(total))
+        if not half or first[:, 0].max() >= 0 or diag[:, 0].max() <= MIRROR_TOL * diag[:, 1].max():
+            break
+    return _result(kind, best, first, fcode, fmeas, total)
+
+
+def reduce_axes(kind: int, xs, ys, zs, a, b, R, r, p0, p1=0.0) -> Reduction:
+    """Reduce ``kind`` over the grid xs x ys x zs (finite 1-D axes), generating its points
+    chunk by chunk; flat indices are those of the grid (nx, ny, nz).  When ys mirrors
+    itself only ys[: (ny + 1) // 2] is evaluated."""
+    xs, ys, zs = (np.ascontiguousarray(v, dtype=np.float64) for v in (xs, ys, zs))
+    ny = ys.shape[0]
+    nj = (ny + 1) // 2 if axis_mirrored(ys) else ny
+    total = xs.shape[0] * nj * zs.shape[0]
+    g = (float(a), float(b), float(R), float(r), float(p0), float(p1))
+    best, _, first, fcode, fmeas = reduce_points(
+        _NO_GRID, xs, ys, zs, True, nj, False, kind, *g, SENSE[kind], nblocks(total))
+    return _result(kind, best, first, fcode, fmeas, total)
+
+
+def mirror_rows(points, a, b, R, r) -> int:
+    """How many of ``points`` the reductions evaluate: half a grid (rounded up) when its
+    rows are mirror images in the plane y = 0, else all of them (for tests and the
+    benchmark)."""
+    P = np.ascontiguousarray(points, dtype=np.float64)
+    return reduce_values(STIFFNESS, P, a, b, R, r, 1.0).evaluated

@@ -1,0 +1,151 @@
+"""Where the kernels' points come from: a point array, a grid, or the axes of a grid.
+
+The drivers of :mod:`.drivers` copy the points of a chunk into three scratch arrays
+X, Y, Z with one of the gather functions here, together with each point's flat index in
+the caller's array (C order: x slowest, z fastest), so that a bad point is named where the
+caller put it.
+
+Mirror symmetry.  The plane y = 0 contains leg 1 (phi = 0) and swaps legs 2 and 3
+(phi = 120 and 240 degrees).  Under y -> -y every joint angle maps to that of the
+swapped leg, K maps to M K M with M = diag(1, -1, 1) (same eigenvalues) and the input box
+of Algorithm 1 maps onto itself, so kappa_s, eta_s, dx, dy, dz and the overall error are
+all even in y.  When the points are a grid of shape (nx, ny, nz, 3) whose y-rows are mirror
+images (a box centred on y = 0, such as the thesis's prescribed workspace), the reductions
+evaluate only the first ceil(ny / 2) rows, checking inside the kernel, point by point, that
+each skipped point is the mirror image of an evaluated one (else they start again on the
+whole grid).  Flat points (n, 3) laid out as such a grid are recognised too
+(:func:`grid_shape`).  A grid off-centre in y, or any other point set, is evaluated in full.
+For a grid given by its axes, the symmetry of the y axis decides (:func:`axis_mirrored`).
+"""
+
+import math
+
+import numpy as np
+
+from .jit import jit
+
+#: Relative tolerance (to the largest coordinate) for two grid rows to count as mirror images.
+MIRROR_TOL = 1e-12
+
+
+@jit
+def gather_points(P, p, n, X, Y, Z):
+    """Copy the n points P[p:p + n] of a flat (m, 3) array into X, Y, Z."""
+    for c in range(n):
+        X[c], Y[c], Z[c] = P[p + c, 0], P[p + c, 1], P[p + c, 2]
+
+
+@jit
+def gather_grid(G, p, n, nj, check, X, Y, Z, IDX):
+    """Copy n points of G[:, :nj] (G of shape (nx, ny, nz, 3)) from linear position p into
+    X, Y, Z; IDX gets their flat index in the whole of G.
+
+    Returns (mirror mismatch, largest coordinate, first non-finite flat index or -1).
+    With ``check``, the mismatch is how far row ny-1-j is from being the mirror image of
+    row j in y = 0 (the mirror points are checked for finiteness too), else 0."""
+    ny, nz = G.shape[1], G.shape[2]
+    i = p // (nj * nz)
+    rem = p - i * nj * nz
+    j = rem // nz
+    m = rem - j * nz
+    worst = 0.0
+    big = 0.0
+    first = -1
+    for c in range(n):
+        x, y, z = G[i, j, m, 0], G[i, j, m, 1], G[i, j, m, 2]
+        X[c], Y[c], Z[c] = x, y, z
+        flat = (i * ny + j) * nz + m
+        IDX[c] = flat
+        if not abs(x) + abs(y) + abs(z) < math.inf:
+            first = flat if first < 0 else min(first, flat)
+        if check:
+            jj = ny - 1 - j
+            mx, my, mz = G[i, jj, m, 0], G[i, jj, m, 1], G[i, jj, m, 2]
+            if not abs(mx) + abs(my) + abs(mz) < math.inf:
+                mflat = (i * ny + jj) * nz + m
+                first = mflat if first < 0 else min(first, mflat)
+            worst = max(worst, abs(mx - x), abs(my + y), abs(mz - z))
+            big = max(big, abs(x), abs(y), abs(z))
+        m += 1
+        if m == nz:
+            m = 0
+            j += 1
+            if j == nj:
+                j = 0
+                i += 1
+    return worst, big, first
+
+
+@jit
+def gather_axes(xs, ys, zs, p, n, nj, X, Y, Z, IDX):
+    """Copy n points of the grid xs x ys[:nj] x zs from linear position p into X, Y, Z;
+    IDX gets their flat index in the whole grid xs x ys x zs (no point array is read)."""
+    ny, nz = ys.shape[0], zs.shape[0]
+    i = p // (nj * nz)
+    rem = p - i * nj * nz
+    j = rem // nz
+    m = rem - j * nz
+    for c in range(n):
+        X[c], Y[c], Z[c] = xs[i], ys[j], zs[m]
+        IDX[c] = (i * ny + j) * nz + m
+        m += 1
+        if m == nz:
+            m = 0
+            j += 1
+            if j == nj:
+                j = 0
+                i += 1
+
+
+@jit
+def grid_shape(P):
+    """(nx, ny, nz) if the flat points P (n, 3) could be a C-ordered grid (x slowest, z
+    fastest) judging by where x and y first change, else (0, 0, 0).  A guess only: the
+    reductions verify the mirror images point by point before trusting it."""
+    n = P.shape[0]
+    nz = 0
+    nyz = 0
+    for i in range(1, n):
+        if nz == 0 and (P[i, 1] != P[0, 1] or P[i, 0] != P[0, 0]):
+            nz = i
+        if P[i, 0] != P[0, 0]:
+            nyz = i
+            break
+    if nz == 0 or nyz == 0 or nyz % nz != 0 or n % nyz != 0 or nyz // nz < 2:
+        return 0, 0, 0
+    return n // nyz, nyz // nz, nz
+
+
+def as_grid(P):
+    """C-contiguous float64 points (..., 3) as a 4-d array (nx, ny, nz, 3) and whether it may
+    be y-symmetric (:func:`ends_mirrored`; the kernel then checks every point).
+
+    A grid of shape (nx, ny, nz, 3) is taken as it is; other points are viewed flat as the
+    C-ordered grid their coordinates suggest (:func:`grid_shape`), else as (1, n, 1, 3).
+    The flat index of a point is the same in every view."""
+    if P.ndim == 4 and P.shape[1] >= 2:
+        return P, ends_mirrored(P)
+    flat = P.reshape(-1, 3)
+    nx, ny, nz = grid_shape(flat)
+    if ny >= 2:
+        G = flat.reshape(nx, ny, nz, 3)
+        return G, ends_mirrored(G)
+    return flat.reshape(1, -1, 1, 3), False
+
+
+def ends_mirrored(G) -> bool:
+    """Cheap first test: are the first and last y-rows of the first and last x-slices mirror
+    images?"""
+    ends = G[[0, -1]][:, [0, -1]]  # (2, 2, nz, 3)
+    lo, hi = ends[:, 0], ends[:, 1]
+    with np.errstate(invalid="ignore"):
+        tol = MIRROR_TOL * max(float(np.abs(ends).max()), 1e-300)
+        return bool(np.all(np.abs(lo[..., [0, 2]] - hi[..., [0, 2]]) <= tol)
+                    and np.all(np.abs(lo[..., 1] + hi[..., 1]) <= tol))
+
+
+def axis_mirrored(ys) -> bool:
+    """Is the y axis (ny,) its own mirror image in y = 0, to MIRROR_TOL?"""
+    ny = ys.shape[0]
+    scale = max(float(np.abs(ys).max()), 1e-300)
+    return ny >= 2 and float(np.abs(ys + ys[::-1]).max()) <= MIRROR_TOL * scale
