@@ -18,6 +18,7 @@ cached on disk.
 
 from __future__ import annotations
 
+import os
 from importlib.util import find_spec
 
 from .errors import DeltaError
@@ -47,6 +48,11 @@ def select(backend: str) -> str:
 
 def kernels():
     """The kernels' entry points (:mod:`deltalib.kernels.drivers`), imported on first use."""
+    # OpenMP worker threads that spin between parallel regions take the core from the Python
+    # thread that prepares the next call: on a 2-core machine that more than doubled the time
+    # of a Level 1 evaluation.  Sleeping workers, unless the user chose otherwise (read when
+    # numba starts its threading layer, at the first parallel call).
+    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     from .kernels import drivers  # loads numba: an optional, heavy dependency
 
     return drivers

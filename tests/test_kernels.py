@@ -414,3 +414,27 @@ def test_a_nan_in_the_half_the_shortcut_skips_is_reported():
     assert _same_error(workspace_indices, CASE, grid) is InputError
     assert _same_error(workspace_errors, CASE, grid, EPS) is InputError
     assert _same_error(workspace_indices, CASE, grid.reshape(-1, 3)) is InputError
+
+
+def test_a_new_process_loads_the_kernels_from_the_cache():
+    # numba's cache must serve a second process: no kernel compiled (and saved) again.
+    # (A kernel taking a function as an argument, or closing over one, would be.)
+    code = ("import numpy as np\n"
+            "from deltalib import Geometry\n"
+            "from deltalib.stiffness import stiffness_indices, workspace_indices, grid_indices\n"
+            "from deltalib.accuracy import geometric_error, workspace_errors\n"
+            "from deltalib.workspace import box_grid\n"
+            "g = Geometry(a=39.9863, b=79.9235, R=10.0166, r=9.9834)\n"
+            "grid = box_grid((40, 40, 30), g.home, (6, 8, 5))\n"
+            "stiffness_indices(g, grid, backend='numba')\n"
+            "workspace_indices(g, grid, backend='numba')\n"
+            "grid_indices(g, *(np.unique(grid[..., j]) for j in range(3)), backend='numba')\n"
+            "geometric_error(g, grid, 0.002, backend='numba')\n"
+            "workspace_errors(g, grid, 0.002, backend='numba')\n")
+    import os
+
+    env = dict(os.environ, NUMBA_DEBUG_CACHE="1")
+    runs = [subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           check=True, env=env).stdout for _ in range(2)]
+    assert "[cache] data loaded" in runs[1]
+    assert "[cache] data saved" not in runs[1], runs[1]

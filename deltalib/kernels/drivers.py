@@ -19,7 +19,6 @@ math and its siblings.
 """
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 
@@ -170,7 +169,7 @@ def map_values(kind: int, P, a, b, R, r, p0, p1=0.0):
     return out, S, M
 
 
-class Reduction(NamedTuple):
+class Reduction:
     """Result of :func:`reduce_values` and :func:`reduce_axes`.
 
     ``values`` (nvalues,): the maxima (minima where the sense is -1) over the good points;
@@ -178,11 +177,11 @@ class Reduction(NamedTuple):
     index, measure), empty when every point is good; ``evaluated``: how many points were
     evaluated (half a y-symmetric grid)."""
 
-    values: np.ndarray
-    status: np.ndarray
-    where: np.ndarray
-    measure: np.ndarray
-    evaluated: int
+    __slots__ = ("values", "status", "where", "measure", "evaluated")
+
+    def __init__(self, values, status, where, measure, evaluated):
+        self.values, self.status, self.where = values, status, where
+        self.measure, self.evaluated = measure, evaluated
 
 
 def _result(kind, best, first, fcode, fmeas, evaluated) -> Reduction:

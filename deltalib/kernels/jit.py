@@ -9,17 +9,12 @@
 No kernel takes a function as an argument or closes over one: numba's on-disk cache keys
 such functions by objects that differ from one process to the next, so they would be
 compiled again in every new process.  The drivers dispatch on an integer instead.
+
+The OpenMP wait policy of numba's threads is chosen by :func:`deltalib.backend.kernels`,
+which imports this module.
 """
 
-import os
-
-# OpenMP worker threads that spin between parallel regions take the core from the Python
-# thread that prepares the next call: on a 2-core machine that more than doubled the time
-# of a Level 1 evaluation.  Sleeping workers, unless the user chose otherwise.  (Read when
-# numba starts its threading layer, at the first parallel call.)
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-
-import numba  # noqa: E402
+import numba
 
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
