@@ -30,7 +30,7 @@ from functools import partial
 
 import numpy as np
 
-from deltalib import accuracy, design, fast, kinematics, stiffness
+from deltalib import accuracy, backend, design, kinematics, stiffness
 from deltalib.config import DesignConfig
 from deltalib.geometry import Geometry
 from deltalib.workspace import THESIS_GRID, box_grid
@@ -62,7 +62,7 @@ def machine() -> list[str]:
         f"cores          {cores} usable ({os.cpu_count()} logical)",
         f"load average   {', '.join(f'{x:.2f}' for x in load)} (1, 5, 15 min) at start",
         f"python         {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}",
-        f"numba          {numba.__version__}, {fast.threads()} threads",
+        f"numba          {numba.__version__}, {backend.threads()} threads",
     ]
 
 
@@ -157,7 +157,7 @@ def main(argv=None) -> int:
         t_np = best_of(lambda: f("numpy"), 1 if not quick else repeat)
         per_eval[name] = (t_fast, t_np)
         row("  " + name, npts, t_fast, t_np)
-    half = fast.mirror_rows(g, flat)
+    half = backend.kernels().mirror_rows(flat, g.a, g.b, g.R, g.r)
     print(f"    (the reductions evaluate {half:,} of the {npts:,} points: W_P is symmetric in y)")
 
     # --- interactive maps -----------------------------------------------------------------

@@ -48,14 +48,20 @@ def select(backend: str) -> str:
 
 def kernels():
     """The kernels' entry points (:mod:`deltalib.kernels.drivers`), imported on first use."""
-    # OpenMP worker threads that spin between parallel regions take the core from the Python
-    # thread that prepares the next call: on a 2-core machine that more than doubled the time
-    # of a Level 1 evaluation.  Sleeping workers, unless the user chose otherwise (read when
-    # numba starts its threading layer, at the first parallel call).
-    os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-    from .kernels import drivers  # loads numba: an optional, heavy dependency
+    global _KERNELS
+    if _KERNELS is None:
+        # OpenMP worker threads that spin between parallel regions take the core from the
+        # Python thread that prepares the next call: on a 2-core machine that more than
+        # doubled the time of a Level 1 evaluation.  Sleeping workers, unless the user chose
+        # otherwise (read when numba starts its threading layer, at the first parallel call).
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+        from .kernels import drivers  # loads numba: an optional, heavy dependency
 
-    return drivers
+        _KERNELS = drivers
+    return _KERNELS
+
+
+_KERNELS = None
 
 
 def threads() -> int:

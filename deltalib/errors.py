@@ -134,7 +134,7 @@ def raise_first(status, points, *, geometry=None, measure=None, where=None, shap
     non-finite, unreachable, singular (type I or II), cannot assemble.
     """
     status = np.asarray(status).reshape(-1)
-    if where is None and not status.any():
+    if not status.any():  # the common case, quickly (a reduction passes an empty status)
         return
     w = None if where is None else np.asarray(where).reshape(-1)
     pos, code = _first(status, w)

@@ -22,8 +22,8 @@ import math
 
 import numpy as np
 
-from .grids import (MIRROR_TOL, as_grid, axis_mirrored, gather_axes, gather_grid,
-                    gather_points)
+from .grids import (MIRROR_TOL, as_grid, axes_index, axis_mirrored, first_nonfinite,
+                    gather_axes, gather_grid, gather_points)
 from .jit import jit, pjit, prange, threads
 from .point import eval_chunk
 from .status import CHUNK, ERRORS, NONFINITE, NVALUES, SINGULAR_II, STIFFNESS, UNREACHABLE_3
@@ -82,23 +82,50 @@ def _note_first(S, M, IDX, n, first, fcode, fmeas, blk):
                 fmeas[blk, cls] = M[c]
 
 
+@jit
+def _reduce_chunk(kind, V0, V1, V2, V3, S, n, acc):
+    """Fold the good points of a chunk into the block's accumulators ``acc``: for
+    STIFFNESS the max of V0 and the min of V1, for ERRORS the max of V0..V3.  Returns the
+    number of bad points.  One loop per kind with the accumulators in registers (a generic
+    loop over the values costs the reductions about 8 %)."""
+    nbad = 0.0
+    if kind == STIFFNESS:
+        kmax, emin = acc[0], acc[1]
+        for c in range(n):
+            ok = S[c] == 0.0
+            kmax = max(kmax, V0[c] if ok else -math.inf)
+            emin = min(emin, V1[c] if ok else math.inf)
+            nbad += 0.0 if ok else 1.0
+        acc[0], acc[1] = kmax, emin
+    else:
+        mx, my, mz, mo = acc[0], acc[1], acc[2], acc[3]
+        for c in range(n):
+            ok = S[c] == 0.0
+            mx = max(mx, V0[c] if ok else 0.0)
+            my = max(my, V1[c] if ok else 0.0)
+            mz = max(mz, V2[c] if ok else 0.0)
+            mo = max(mo, V3[c] if ok else 0.0)
+            nbad += 0.0 if ok else 1.0
+        acc[0], acc[1], acc[2], acc[3] = mx, my, mz, mo
+    return nbad
+
+
 @pjit
-def reduce_points(G, xs, ys, zs, from_axes, nj, check, kind, a, b, R, r, p0, p1, sense,
-                  nblocks):
+def reduce_points(G, xs, ys, zs, from_axes, nj, check, kind, a, b, R, r, p0, p1, nblocks):
     """Reduce ``kind`` over the points G[:, :nj] of a grid G (nx, ny, nz, 3), or with
     ``from_axes`` over xs x ys[:nj] x zs (G unused), skipping bad points.
 
-    ``sense[j]`` is +1 to take the maximum of value j, -1 for its minimum (the maximum of
-    -v: negation is exact).  ``check``: verify that row ny-1-j of G mirrors row j.
-    Returns per block: the reduced values (nblocks, nvalues) times ``sense``; [mirror
-    mismatch, largest coordinate]; and, per class of bad status (non-finite, unreachable,
-    singular, assembly), the first flat index (-1: none), its code and its measure."""
+    ``check``: verify that row ny-1-j of G mirrors row j.  Returns per block: the reduced
+    values (nblocks, nvalues) (STIFFNESS: max kappa_s, min eta_s; ERRORS: the four maxima);
+    [mirror mismatch, largest coordinate]; and, per class of bad status (non-finite,
+    unreachable, singular, assembly), the first flat index (-1: none), its code and its
+    measure."""
     if from_axes:
         nx, nz = xs.shape[0], zs.shape[0]
     else:
         nx, nz = G.shape[0], G.shape[2]
-    nout = sense.shape[0]
     total = nx * nj * nz
+    nout = 2 if kind == STIFFNESS else 4
     best = np.empty((nblocks, nout))
     diag = np.zeros((nblocks, 2))
     first = np.full((nblocks, 4), -1, np.int64)
@@ -106,35 +133,33 @@ def reduce_points(G, xs, ys, zs, from_axes, nj, check, kind, a, b, R, r, p0, p1,
     fmeas = np.zeros((nblocks, 4))
     for blk in prange(nblocks):
         X, Y, Z = np.empty(CHUNK), np.empty(CHUNK), np.empty(CHUNK)
-        V = np.empty((4, CHUNK))
+        V0, V1, V2, V3 = np.empty(CHUNK), np.empty(CHUNK), np.empty(CHUNK), np.empty(CHUNK)
         S, M = np.empty(CHUNK), np.empty(CHUNK)
         IDX = np.empty(CHUNK, np.int64)
-        acc = np.full(4, -math.inf)
+        if kind == STIFFNESS:
+            acc = np.array([-math.inf, math.inf])
+        else:
+            acc = np.zeros(4)
         worst, big = 0.0, 0.0
         p = blk * total // nblocks
         end = (blk + 1) * total // nblocks
         while p < end:
             n = min(CHUNK, end - p)
             if from_axes:
-                gather_axes(xs, ys, zs, p, n, nj, X, Y, Z, IDX)
+                gather_axes(xs, ys, zs, p, n, nj, X, Y, Z)
             else:
-                w, bg, nf = gather_grid(G, p, n, nj, check, X, Y, Z, IDX)
+                w, bg, nbad = gather_grid(G, p, n, nj, check, X, Y, Z, IDX)
                 worst, big = max(worst, w), max(big, bg)
-                if nf >= 0 and (first[blk, 0] < 0 or nf < first[blk, 0]):
-                    first[blk, 0] = nf
-                    fcode[blk, 0] = _NF
-                    fmeas[blk, 0] = math.nan
-            eval_chunk(kind, X, Y, Z, n, a, b, R, r, p0, p1, V[0], V[1], V[2], V[3], S, M)
-            for j in range(nout):
-                s = sense[j]
-                aj = acc[j]
-                for c in range(n):
-                    aj = max(aj, s * V[j, c] if S[c] == 0.0 else -math.inf)
-                acc[j] = aj
-            nbad = 0.0
-            for c in range(n):
-                nbad += 0.0 if S[c] == 0.0 else 1.0
-            if nbad > 0.0:
+                if nbad > 0:
+                    nf = first_nonfinite(G, IDX, n, check)
+                    if first[blk, 0] < 0 or nf < first[blk, 0]:
+                        first[blk, 0] = nf
+                        fcode[blk, 0] = _NF
+                        fmeas[blk, 0] = math.nan
+            eval_chunk(kind, X, Y, Z, n, a, b, R, r, p0, p1, V0, V1, V2, V3, S, M)
+            if _reduce_chunk(kind, V0, V1, V2, V3, S, n, acc) > 0.0:
+                if from_axes:
+                    axes_index(p, n, nj, ys.shape[0], nz, IDX)
                 _note_first(S, M, IDX, n, first, fcode, fmeas, blk)
             p += n
         for j in range(nout):
@@ -185,7 +210,12 @@ class Reduction:
 
 
 def _result(kind, best, first, fcode, fmeas, evaluated) -> Reduction:
-    values = SENSE[kind] * best.max(axis=0)
+    if kind == STIFFNESS:
+        values = np.array([best[:, 0].max(), best[:, 1].min()])
+    else:
+        values = best.max(axis=0)
+    if first.max() < 0:  # every point good
+        return Reduction(values, _NO_AXIS, _NO_AXIS, _NO_AXIS, evaluated)
     has = first >= 0
     return Reduction(values, fcode[has], first[has], fmeas[has], evaluated)
 
@@ -201,8 +231,7 @@ def reduce_values(kind: int, points, a, b, R, r, p0, p1=0.0) -> Reduction:
         nj = (ny + 1) // 2 if half else ny
         total = G.shape[0] * nj * G.shape[2]
         best, diag, first, fcode, fmeas = reduce_points(
-            G, _NO_AXIS, _NO_AXIS, _NO_AXIS, False, nj, half, kind, *g, SENSE[kind],
-            nblocks(total))
+            G, _NO_AXIS, _NO_AXIS, _NO_AXIS, False, nj, half, kind, *g, nblocks(total))
         if not half or first[:, 0].max() >= 0 or diag[:, 0].max() <= MIRROR_TOL * diag[:, 1].max():
             break
     return _result(kind, best, first, fcode, fmeas, total)
@@ -218,7 +247,7 @@ def reduce_axes(kind: int, xs, ys, zs, a, b, R, r, p0, p1=0.0) -> Reduction:
     total = xs.shape[0] * nj * zs.shape[0]
     g = (float(a), float(b), float(R), float(r), float(p0), float(p1))
     best, _, first, fcode, fmeas = reduce_points(
-        _NO_GRID, xs, ys, zs, True, nj, False, kind, *g, SENSE[kind], nblocks(total))
+        _NO_GRID, xs, ys, zs, True, nj, False, kind, *g, nblocks(total))
     return _result(kind, best, first, fcode, fmeas, total)
 
 

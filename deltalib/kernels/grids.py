@@ -1,8 +1,8 @@
 """Where the kernels' points come from: a point array, a grid, or the axes of a grid.
 
 The drivers of :mod:`.drivers` copy the points of a chunk into three scratch arrays
-X, Y, Z with one of the gather functions here, together with each point's flat index in
-the caller's array (C order: x slowest, z fastest), so that a bad point is named where the
+X, Y, Z with one of the gather functions here; each point's flat index in the caller's
+array (C order: x slowest, z fastest) goes with it, so that a bad point is named where the
 caller put it.
 
 Mirror symmetry.  The plane y = 0 contains leg 1 (phi = 0) and swaps legs 2 and 3
@@ -40,9 +40,10 @@ def gather_grid(G, p, n, nj, check, X, Y, Z, IDX):
     """Copy n points of G[:, :nj] (G of shape (nx, ny, nz, 3)) from linear position p into
     X, Y, Z; IDX gets their flat index in the whole of G.
 
-    Returns (mirror mismatch, largest coordinate, first non-finite flat index or -1).
+    Returns (mirror mismatch, largest coordinate, number of non-finite coordinates met).
     With ``check``, the mismatch is how far row ny-1-j is from being the mirror image of
-    row j in y = 0 (the mirror points are checked for finiteness too), else 0."""
+    row j in y = 0 (the mirror points are checked for finiteness too), else 0.  Branch-free:
+    :func:`first_nonfinite` finds the first non-finite point of a chunk that has one."""
     ny, nz = G.shape[1], G.shape[2]
     i = p // (nj * nz)
     rem = p - i * nj * nz
@@ -50,20 +51,16 @@ def gather_grid(G, p, n, nj, check, X, Y, Z, IDX):
     m = rem - j * nz
     worst = 0.0
     big = 0.0
-    first = -1
+    bad = 0
     for c in range(n):
         x, y, z = G[i, j, m, 0], G[i, j, m, 1], G[i, j, m, 2]
         X[c], Y[c], Z[c] = x, y, z
-        flat = (i * ny + j) * nz + m
-        IDX[c] = flat
-        if not abs(x) + abs(y) + abs(z) < math.inf:
-            first = flat if first < 0 else min(first, flat)
+        IDX[c] = (i * ny + j) * nz + m
+        bad += 0 if abs(x) + abs(y) + abs(z) < math.inf else 1
         if check:
             jj = ny - 1 - j
             mx, my, mz = G[i, jj, m, 0], G[i, jj, m, 1], G[i, jj, m, 2]
-            if not abs(mx) + abs(my) + abs(mz) < math.inf:
-                mflat = (i * ny + jj) * nz + m
-                first = mflat if first < 0 else min(first, mflat)
+            bad += 0 if abs(mx) + abs(my) + abs(mz) < math.inf else 1
             worst = max(worst, abs(mx - x), abs(my + y), abs(mz - z))
             big = max(big, abs(x), abs(y), abs(z))
         m += 1
@@ -73,21 +70,42 @@ def gather_grid(G, p, n, nj, check, X, Y, Z, IDX):
             if j == nj:
                 j = 0
                 i += 1
-    return worst, big, first
+    return worst, big, bad
 
 
 @jit
-def gather_axes(xs, ys, zs, p, n, nj, X, Y, Z, IDX):
-    """Copy n points of the grid xs x ys[:nj] x zs from linear position p into X, Y, Z;
-    IDX gets their flat index in the whole grid xs x ys x zs (no point array is read)."""
-    ny, nz = ys.shape[0], zs.shape[0]
+def first_nonfinite(G, IDX, n, check):
+    """Smallest flat index of a non-finite point among the n points of a chunk gathered by
+    :func:`gather_grid` (flat indices IDX) and, with ``check``, their mirror images; -1 if
+    none."""
+    ny, nz = G.shape[1], G.shape[2]
+    F = G.reshape(-1, 3)
+    first = -1
+    for c in range(n):
+        k = IDX[c]
+        if not abs(F[k, 0]) + abs(F[k, 1]) + abs(F[k, 2]) < math.inf:
+            first = k if first < 0 else min(first, k)
+        if check:
+            i = k // (ny * nz)
+            j = (k - i * ny * nz) // nz
+            m = k - (i * ny + j) * nz
+            km = (i * ny + (ny - 1 - j)) * nz + m
+            if not abs(F[km, 0]) + abs(F[km, 1]) + abs(F[km, 2]) < math.inf:
+                first = km if first < 0 else min(first, km)
+    return first
+
+
+@jit
+def gather_axes(xs, ys, zs, p, n, nj, X, Y, Z):
+    """Copy n points of the grid xs x ys[:nj] x zs from linear position p into X, Y, Z
+    (no point array is read; :func:`axes_index` gives their flat indices when needed)."""
+    nz = zs.shape[0]
     i = p // (nj * nz)
     rem = p - i * nj * nz
     j = rem // nz
     m = rem - j * nz
     for c in range(n):
         X[c], Y[c], Z[c] = xs[i], ys[j], zs[m]
-        IDX[c] = (i * ny + j) * nz + m
         m += 1
         if m == nz:
             m = 0
@@ -95,6 +113,18 @@ def gather_axes(xs, ys, zs, p, n, nj, X, Y, Z, IDX):
             if j == nj:
                 j = 0
                 i += 1
+
+
+@jit
+def axes_index(p, n, nj, ny, nz, IDX):
+    """Flat indices in the whole grid (nx, ny, nz) of the n points of xs x ys[:nj] x zs from
+    linear position p, into IDX."""
+    for c in range(n):
+        q = p + c
+        i = q // (nj * nz)
+        rem = q - i * nj * nz
+        j = rem // nz
+        IDX[c] = (i * ny + j) * nz + (rem - j * nz)
 
 
 @jit

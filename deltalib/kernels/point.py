@@ -319,7 +319,7 @@ def errors_chunk(X, Y, Z, n, a, b, R, r, ce, se, EX, EY, EZ, EO, S, M):
         M[i] = pose_[20]
 
 
-@jit
+@inline
 def eval_chunk(kind, X, Y, Z, n, a, b, R, r, p0, p1, V0, V1, V2, V3, S, M):
     """Evaluate ``kind`` (STIFFNESS: V0, V1 = kappa_s, eta_s, parameter p0 = k; ERRORS:
     V0..V3 = dx, dy, dz, overall, parameters p0, p1 = cos eps, sin eps) at n points.
