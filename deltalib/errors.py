@@ -16,7 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from .kernels.status import (COLLINEAR, NO_ASSEMBLY, NONFINITE, OK, PRECEDENCE, SINGULAR_I,
-                             SINGULAR_II, SINGULAR_TOL, UNREACHABLE_1, UNREACHABLE_3)
+                             SINGULAR_II, SINGULAR_TOL, UNREACHABLE_1, UNREACHABLE_2,
+                             UNREACHABLE_3)
 
 __all__ = [
     "DeltaError",
@@ -74,7 +75,7 @@ class SingularityError(DeltaError):
 
 
 #: The ``kind`` attribute of an error about a point, by status code.
-KINDS = {NONFINITE: "non-finite", UNREACHABLE_1: "unreachable", UNREACHABLE_1 + 1: "unreachable",
+KINDS = {NONFINITE: "non-finite", UNREACHABLE_1: "unreachable", UNREACHABLE_2: "unreachable",
          UNREACHABLE_3: "unreachable", SINGULAR_I: "singular type I",
          SINGULAR_II: "singular type II", NO_ASSEMBLY: "cannot assemble",
          COLLINEAR: "cannot assemble"}

@@ -8,6 +8,11 @@ the offending element.  Each vectorised call also has an explicit masked mode,
 ``invalid="nan"``, that returns ``(values, valid)``: NaN where there is no answer and a
 boolean mask saying where the values are good.  Nothing returns a NaN silently.
 
+This module is the numpy reference of the pose checks: it computes, per point, the status
+codes of :mod:`deltalib.kernels.status` (unreachable by leg i, singular of type I or II,
+legs that cannot close) with their measures, as the compiled kernels do, and
+:func:`deltalib.errors.raise_first` turns the first bad one into the exception.
+
 Leg frame (eq. 2.1).  For leg i with outward unit vector e_i = (cos phi_i, sin phi_i, 0),
 joint-axis vector f_i = (-sin phi_i, cos phi_i, 0) and z downwards, the platform joint
 C_i = P + r e_i seen from A_i = R e_i has coordinates

@@ -20,7 +20,7 @@ from deltalib.accuracy import geometric_error, workspace_errors
 from deltalib.errors import (AssemblyError, DeltaError, SingularityError, UnreachableError)
 from deltalib.geometry import Geometry
 from deltalib.kinematics import SINGULAR_TOL, checked_factors, fk
-from deltalib.stiffness import stiffness_indices, workspace_indices
+from deltalib.stiffness import grid_indices, stiffness_indices, workspace_indices
 from deltalib.workspace import box_grid, inside
 
 pytestmark = pytest.mark.skipif(not backend.HAVE_NUMBA, reason="numba is not installed")
@@ -392,8 +392,22 @@ def test_backend_names():
 def test_without_numba_auto_is_numpy(monkeypatch):
     monkeypatch.setattr(backend, "HAVE_NUMBA", False)
     assert backend.select("auto") == "numpy"
+    assert backend.threads() == 1
     with pytest.raises(DeltaError, match="numba package"):
         backend.select("numba")
+    # every model function taking a backend goes through the one choice
+    grid = box_grid((40, 40, 30), CASE.home, (4, 4, 3))
+    axes = [np.unique(grid[..., j]) for j in range(3)]
+    calls = [lambda b: stiffness_indices(CASE, grid, backend=b),
+             lambda b: workspace_indices(CASE, grid, backend=b),
+             lambda b: grid_indices(CASE, *axes, backend=b),
+             lambda b: geometric_error(CASE, grid, EPS, backend=b),
+             lambda b: workspace_errors(CASE, grid, EPS, backend=b)]
+    for call in calls:
+        with pytest.raises(DeltaError, match="backend='numba' needs the numba package"):
+            call("numba")
+        for x, y in zip(call("auto"), call("numpy")):
+            np.testing.assert_array_equal(x, y)
 
 
 def test_importing_deltalib_loads_neither_numba_nor_the_kernels():

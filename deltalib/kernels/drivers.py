@@ -172,8 +172,6 @@ def reduce_points(G, xs, ys, zs, from_axes, nj, check, kind, a, b, R, r, p0, p1,
 # Python entry points
 # ---------------------------------------------------------------------------------------
 
-#: Sense of the reduction of each value, by kind: kappa_s max, eta_s min; the errors max.
-SENSE = {STIFFNESS: np.array([1.0, -1.0]), ERRORS: np.ones(4)}
 _NO_GRID = np.empty((0, 0, 0, 3))
 _NO_AXIS = np.empty(0)
 
@@ -197,7 +195,8 @@ def map_values(kind: int, P, a, b, R, r, p0, p1=0.0):
 class Reduction:
     """Result of :func:`reduce_values` and :func:`reduce_axes`.
 
-    ``values`` (nvalues,): the maxima (minima where the sense is -1) over the good points;
+    ``values`` (nvalues,): over the good points, max kappa_s and min eta_s (STIFFNESS) or
+    the maxima of dx, dy, dz and the overall error (ERRORS);
     ``status``, ``where``, ``measure``: the first bad point of each class met (code, flat
     index, measure), empty when every point is good; ``evaluated``: how many points were
     evaluated (half a y-symmetric grid)."""
