@@ -3,6 +3,10 @@
 Every command takes ``--json`` and then prints one JSON object on stdout.  Bad input
 exits with status 2 and one clear line on stderr, nothing on stdout.  Lengths are in the
 geometry's unit, angles in degrees.
+
+``design`` reports its progress on stderr: a live bar per stage (Level 1, Level 2) on a
+terminal, one line per stage when stderr is not a terminal (a log, a pipe), and nothing
+with ``--json`` unless ``--progress`` asks for it.
 """
 
 from __future__ import annotations
@@ -11,11 +15,21 @@ import argparse
 import json
 import math
 import sys
+import time
 
 import numpy as np
+from tqdm import tqdm
 
 from . import casestudy
+from . import objectives as _objectives
+from .accuracy import geometric_error
+from .config import DesignConfig, load_config
+from .design import design, level2
 from .errors import DeltaError
+from .geometry import Geometry
+from .kinematics import fk, ik
+from .stiffness import stiffness_indices
+from .workspace import box_check
 
 __all__ = ["main", "build_parser"]
 
@@ -62,8 +76,6 @@ def add_geometry(p: argparse.ArgumentParser) -> None:
 
 
 def geometry_of(args):
-    from .geometry import Geometry
-
     return Geometry(a=args.a, b=args.b, R=args.R, r=args.r)
 
 
@@ -73,8 +85,6 @@ def _fmt(v: float) -> str:
 
 # --- commands -------------------------------------------------------------------------
 def cmd_ik(args):
-    from .kinematics import ik
-
     theta = np.rad2deg(ik(geometry_of(args), args.point))
     out = {"theta_deg": [float(t) for t in theta]}
     text = "theta_deg = " + ", ".join(_fmt(t) for t in out["theta_deg"])
@@ -82,16 +92,12 @@ def cmd_ik(args):
 
 
 def cmd_fk(args):
-    from .kinematics import fk
-
     P = fk(geometry_of(args), np.deg2rad(args.theta_deg))
     out = {"point": [float(v) for v in P]}
     return out, "point = " + ", ".join(_fmt(v) for v in out["point"])
 
 
 def cmd_workspace(args):
-    from .workspace import box_check
-
     g = geometry_of(args)
     res = box_check(g, args.box, g.home if args.center is None else args.center)
     out = {
@@ -107,16 +113,12 @@ def cmd_workspace(args):
 
 
 def cmd_stiffness(args):
-    from .stiffness import stiffness_indices
-
     kappa, eta = stiffness_indices(geometry_of(args), args.point, k=args.k)
     out = {"stiffness_index": float(kappa), "condition_index": float(eta)}
     return out, f"stiffness index kappa_s = {_fmt(kappa)}\ncondition index eta_s = {_fmt(eta)}"
 
 
 def cmd_error(args):
-    from .accuracy import geometric_error
-
     if not 0 < args.eps_deg < 90:
         raise CLIError(f"--eps-deg must be positive and below 90 degrees, got {args.eps_deg:g}")
     e = geometric_error(geometry_of(args), args.point, math.radians(args.eps_deg))
@@ -156,46 +158,72 @@ def triple_interval(text: str) -> list[float]:
 
 
 def cmd_level2(args):
-    from .design import level2
-
     res = level2(geometry_of(args), args.accuracy, box=args.box, center=args.center,
-                 grid=args.grid, eps_deg=args.eps_deg)
-    out = {"eps_d_deg": res.eps_d_deg, "roots_deg": res.roots_deg}
+                 grid=args.grid, eps_deg=args.eps_deg, model=args.model)
+    out = res.as_dict()  # eps_d_deg, roots_deg, and the limiting axis, notes, model
     roots = ", ".join("none" if x is None else _fmt(x) for x in res.roots_deg)
     text = "\n".join([f"eps_d = {_fmt(res.eps_d_deg)} deg (set by the {res.axis} axis)",
                       f"roots of f_x, f_y, f_z (deg) = {roots}", *res.notes])
     return out, text
 
 
-def cmd_design(args):
-    from .config import DesignConfig, load_config
-    from .design import design
+class StageProgress:
+    """Progress of ``design`` on stderr, ``progress(stage, i, n)`` as :func:`deltalib.design.design`
+    calls it: a tqdm bar per stage when ``live`` (stderr a terminal), else one line per
+    stage when it ends ("Level 1 generation  400/400  done in 27.8 s")."""
 
+    LABELS = {"level1": ("Level 1 generation", "Level 1 (NSGA-II)", "gen"),
+              "level2": ("Level 2 member    ", "Level 2 (Brent)", "member")}
+
+    def __init__(self, stream=None, live: bool | None = None) -> None:
+        self.stream = sys.stderr if stream is None else stream
+        self.live = bool(getattr(self.stream, "isatty", lambda: False)()) if live is None else live
+        self.bars: dict = {}
+        self.since = time.perf_counter()
+
+    def __call__(self, stage: str, i: int, n: int) -> None:
+        line, desc, unit = self.LABELS.get(stage, (stage, stage, "it"))
+        if self.live:
+            bar = self.bars.get(stage)
+            if bar is None:
+                bar = self.bars[stage] = tqdm(total=n, desc=desc, unit=unit, file=self.stream)
+            bar.update(i - bar.n)
+            if i >= n:
+                bar.close()
+        elif i >= n:
+            now = time.perf_counter()
+            print(f"{line} {i:>4}/{n:<4} done in {now - self.since:.1f} s", file=self.stream, flush=True)
+            self.since = now
+
+    def close(self) -> None:
+        for bar in self.bars.values():
+            bar.close()
+
+
+def cmd_design(args):
     config = DesignConfig() if args.config is None else load_config(args.config)
     if args.seed is not None:
         if args.seed < 0:
             raise CLIError(f"--seed must be a non-negative integer, got {args.seed}")
         config = config.replace(seed=args.seed)
-
-    def progress(stage, i, n):
-        width = 30
-        done = int(width * i / n)
-        label = "Level 1 generation" if stage == "level1" else "Level 2 member    "
-        print(f"\r{label} {i:>4}/{n:<4} [{'#' * done}{'.' * (width - done)}]", end="",
-              file=sys.stderr, flush=True)
-        if i == n:
-            print(file=sys.stderr, flush=True)
-
-    res = design(config, progress=progress)
+    progress = StageProgress() if (args.progress or not args.json) else None
+    try:
+        res = design(config, progress=progress)
+    finally:
+        if progress is not None:
+            progress.close()
     out = res.as_dict()
-    lines = [f"{'a':>9} {'b':>9} {'R':>9} {'r':>9} {'eta_W':>10} {'kappa_W':>11} {'eps_d_deg':>10}"]
+    names = list(config.objectives)
+    lines = [f"{'a':>9} {'b':>9} {'R':>9} {'r':>9} " + " ".join(f"{n:>11}" for n in names)
+             + f" {'eps_d_deg':>10}"]
     for m in res.members:
         eps = "none" if m.level2 is None else f"{m.level2.eps_d_deg:.6g}"
         mark = "  <- selected" if m is res.selected else ("" if m.box_inside else "  (box leaves W)")
         lines.append(f"{m.geometry.a:9.4f} {m.geometry.b:9.4f} {m.geometry.R:9.4f} {m.geometry.r:9.4f} "
-                     f"{m.eta_W:10.6f} {m.kappa_W:11.6g} {eps:>10}{mark}")
+                     + " ".join(f"{m.objectives[n]:11.6g}" for n in names) + f" {eps:>10}{mark}")
+    first = _objectives.get(names[0])
     lines.append("selected: largest eps_d among the members whose whole box is inside W "
-                 "(ties: smaller kappa_W)")
+                 f"(ties: {'smaller' if first.sense == 'min' else 'larger'} {first.name})")
     lines.append(f"seconds: {res.seconds:.1f}")
     return out, "\n".join(lines)
 
@@ -240,17 +268,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="grid points of the box (default 80,80,40)")
     p.add_argument("--eps-deg", type=triple_interval, default=list(casestudy.EPS_INTERVAL_DEG), metavar="LO,HI",
                    help="search interval of eps, degrees (default 0.001,0.5)")
+    p.add_argument("--model", choices=list(_objectives.ERROR_MODELS), default=_objectives.DEFAULT_ERROR_MODEL,
+                   help="error model (default: geometric, Algorithm 1)")
     p = command("design", cmd_design, "the bi-level cascaded design (Level 1 NSGA-II, Level 2 "
                 "on every Pareto member); default: the thesis's case study")
     p.add_argument("--config", metavar="FILE", help="TOML settings (see examples/case_study.toml)")
     p.add_argument("--seed", type=int, help="random seed of the GA (overrides the config)")
-    for register in _EXTRA_COMMANDS:
-        register(command)
+    p.add_argument("--progress", action="store_true",
+                   help="report progress on stderr also with --json (a bar on a terminal, "
+                   "one line per stage otherwise)")
     return parser
-
-
-#: Hooks that add further sub-commands: each is called with the ``command`` factory.
-_EXTRA_COMMANDS: list = []
 
 
 def _join_negative_values(argv: list[str]) -> list[str]:

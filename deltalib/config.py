@@ -17,8 +17,10 @@ Schema (all lengths in the geometry's unit, angles in degrees)::
     center = [0, 0, 60]  # optional; default: the home position (all theta_1i = 0)
                          # of each candidate design, as in section 6 (Fig. 6-1)
     grid = [80, 80, 40]  # grid points along x, y, z (256,000 as in section 6.1)
-    constraint = "corners"  # "corners": the thesis's eight corners strictly inside W
-                            # (eq. 2.41); "box": the whole box (workspace.box_check)
+    constraint = "corners"  # the default: the thesis's test, the eight corners strictly
+                            # inside W (eq. 2.41); "box": the whole box (workspace.box_check).
+                            # Either way the cascade selects only a member whose whole
+                            # box is inside W (deltalib.design).
 
     [bounds]             # side constraints of section 6.1, [lower, upper]
     a = [5, 45]
@@ -33,8 +35,14 @@ Schema (all lengths in the geometry's unit, angles in degrees)::
     mutation = 0.08      # probability that each variable is mutated (polynomial mutation)
     seed = 1             # random seed: the same seed gives the same Pareto set
 
+    [level1]             # what Level 1 optimises (section 5.1)
+    objectives = ["kappa_W", "eta_W"]  # names in deltalib.objectives.OBJECTIVES (the
+                         # thesis's pair; "gci" is the global conditioning index)
+
     [level2]             # Brent's method, section 6.2
     eps_deg = [0.001, 0.5]  # search interval of the actuator error eps
+    model = "geometric"  # error model, deltalib.objectives.ERROR_MODELS: "geometric"
+                         # (Algorithm 1, the thesis's) or "first_order"
 
 ``examples/case_study.toml`` is this schema filled with the thesis's values.
 """
@@ -48,6 +56,7 @@ from pathlib import Path
 
 from . import casestudy
 from .errors import DeltaError
+from .objectives import DEFAULT_ERROR_MODEL, DEFAULT_OBJECTIVES, ERROR_MODELS, OBJECTIVES
 
 __all__ = ["ConfigError", "DesignConfig", "load_config", "config_from_dict", "THESIS_BOUNDS"]
 
@@ -59,7 +68,8 @@ _SCHEMA = {
     "workspace": ("box", "center", "grid", "constraint"),
     "bounds": ("a", "b", "R", "r"),
     "ga": ("population", "generations", "crossover", "mutation", "seed"),
-    "level2": ("eps_deg",),
+    "level1": ("objectives",),
+    "level2": ("eps_deg", "model"),
 }
 _CONSTRAINTS = ("corners", "box")
 
@@ -106,16 +116,39 @@ def _interval(key: str, v, *, positive: bool = True) -> tuple[float, float]:
     return lo, hi
 
 
+def _objectives(v) -> tuple[str, ...]:
+    key = "level1.objectives"
+    if not isinstance(v, (list, tuple)) or not all(isinstance(n, str) for n in v):
+        raise ConfigError(f"config key {key} = {v!r} must be a list of objective names "
+                          f"(known: {', '.join(OBJECTIVES)})")
+    if not v:
+        raise ConfigError(f"config key {key} = {list(v)!r} is empty: name at least one objective "
+                          f"(known: {', '.join(OBJECTIVES)})")
+    unknown = [n for n in v if n not in OBJECTIVES]
+    if unknown:
+        raise ConfigError(f"config key {key} = {list(v)!r}: unknown objective {unknown[0]!r} "
+                          f"(known: {', '.join(OBJECTIVES)})")
+    twice = [n for i, n in enumerate(v) if n in v[:i]]
+    if twice:
+        raise ConfigError(f"config key {key} = {list(v)!r} names {twice[0]!r} twice")
+    return tuple(v)
+
+
 @dataclass(frozen=True)
 class DesignConfig:
     """Settings of the cascade; the defaults are the thesis's case study (chapter 6, cm).
 
     ``targets``: (dx, dy, dz) of Table 6-1.  ``box``: edge lengths of W_P (Table 6-2).
     ``center``: centre of W_P, or None for the home position of each design.
-    ``grid``: grid points of W_P per axis.  ``constraint``: "corners" or "box".
+    ``grid``: grid points of W_P per axis.  ``constraint``: Level 1's workspace
+    constraint, "corners" (the default, the thesis's test: the eight corners of W_P
+    strictly inside W, eq. 2.41) or "box" (the whole box, :func:`deltalib.workspace.box_check`).
     ``bounds``: side constraints as a dict name -> (lower, upper) for a, b, R, r.
     ``population``, ``generations``, ``crossover``, ``mutation``, ``seed``: NSGA-II (Table 6-3).
-    ``eps_deg``: Level 2 search interval, degrees.
+    ``objectives``: names of the Level 1 objectives (:data:`deltalib.objectives.OBJECTIVES`),
+    default the thesis's ("kappa_W", "eta_W").
+    ``eps_deg``: Level 2 search interval, degrees.  ``error_model``: the Level 2 error
+    model (:data:`deltalib.objectives.ERROR_MODELS`), default "geometric" (Algorithm 1).
     Invalid values raise :class:`ConfigError` naming the key.
     """
 
@@ -131,6 +164,8 @@ class DesignConfig:
     mutation: float = casestudy.GA["mutation"]
     seed: int = 1
     eps_deg: tuple = casestudy.EPS_INTERVAL_DEG
+    objectives: tuple = DEFAULT_OBJECTIVES
+    error_model: str = DEFAULT_ERROR_MODEL
 
     def __post_init__(self) -> None:
         set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
@@ -167,6 +202,10 @@ class DesignConfig:
         if hi >= 90.0:
             raise ConfigError(f"config key level2.eps_deg = {[lo, hi]!r}: eps must stay below 90 degrees")
         set_("eps_deg", (lo, hi))
+        set_("objectives", _objectives(self.objectives))
+        if not isinstance(self.error_model, str) or self.error_model not in ERROR_MODELS:
+            raise ConfigError(f"config key level2.model = {self.error_model!r}: unknown error model "
+                              f"(known: {', '.join(ERROR_MODELS)})")
 
     def replace(self, **changes) -> "DesignConfig":
         """A copy with some fields changed (validated again)."""
@@ -181,7 +220,8 @@ class DesignConfig:
             "bounds": {k: list(v) for k, v in self.bounds.items()},
             "ga": {"population": self.population, "generations": self.generations,
                    "crossover": self.crossover, "mutation": self.mutation, "seed": self.seed},
-            "level2": {"eps_deg": list(self.eps_deg)},
+            "level1": {"objectives": list(self.objectives)},
+            "level2": {"eps_deg": list(self.eps_deg), "model": self.error_model},
         }
 
 
@@ -191,7 +231,8 @@ _FIELD_OF = {
     ("workspace", "constraint"): "constraint",
     ("ga", "population"): "population", ("ga", "generations"): "generations",
     ("ga", "crossover"): "crossover", ("ga", "mutation"): "mutation", ("ga", "seed"): "seed",
-    ("level2", "eps_deg"): "eps_deg",
+    ("level1", "objectives"): "objectives",
+    ("level2", "eps_deg"): "eps_deg", ("level2", "model"): "error_model",
 }
 
 

@@ -2,7 +2,9 @@
 
 **Level 1** (sections 5.1, 6.1): find designs G = (a, b, R, r) within the side
 constraints whose prescribed workspace W_P lies inside the workspace W and that are
-Pareto-optimal for the two stiffness figures over W_P (eqs. 3.9, 3.11):
+Pareto-optimal for the chosen objectives over W_P.  The objectives are data
+(:mod:`deltalib.objectives`): ``config.objectives`` names them, default the thesis's
+pair (eqs. 3.9, 3.11):
 
 * kappa_s^W = max over W_P of the stiffness index 1/sigma_min(K): *minimised* (stiffer);
 * eta_s^W = min over W_P of the condition index sigma_min/sigma_max: *maximised*
@@ -12,29 +14,36 @@ Pareto-optimal for the two stiffness figures over W_P (eqs. 3.9, 3.11):
   eta_s.  We maximise eta_s^W (pymoo minimises -eta_s^W), as the chapter's aim of
   "maximum uniform stiffness" requires.
 
-The problem is solved with NSGA-II (Deb et al. 2002, in pymoo) with the thesis's
+The problem (:class:`DeltaDesignProblem`, a pymoo problem naming its objectives and
+constraints) is solved with NSGA-II (Deb et al. 2002, in pymoo) with the thesis's
 settings (Table 6-3).  A design is feasible when (i) it assembles at theta = 0
-(b > |R + a - r|), (ii) the workspace constraint holds: the eight corners of W_P strictly
-inside W (eq. 2.41, the thesis's test) or, with ``constraint="box"``, the whole box
-(:func:`deltalib.workspace.box_check`), and (iii) every point of the grid of W_P is
-reachable and regular, so that the objectives exist.  The objectives of an infeasible
-design are not computed: it gets the finite placeholder :data:`PLACEHOLDER_F`, which
-never matters because pymoo's constraint domination ranks infeasible designs by their
-constraint violation only.
+(b > |R + a - r|), (ii) the workspace constraint holds: by default (``constraint =
+"corners"``) the thesis's test, the eight corners of W_P strictly inside W (eq. 2.41),
+or with ``constraint="box"`` the whole box (:func:`deltalib.workspace.box_check`), and
+(iii) every point of the grid of W_P is reachable and regular, so that the objectives
+exist.  The objectives of an infeasible design are not computed: it gets a finite
+placeholder (:data:`PLACEHOLDER_F` for the default pair), which never matters because
+pymoo's constraint domination ranks infeasible designs by their constraint violation only.
 
 **Level 2** (sections 5.2, 6.2): for one design, f_i(eps) = (largest error along axis i
 over W_P) - target_i (eq. 5.1) is solved for its root in [eps_lo, eps_hi] by Brent's
 method (scipy's ``brentq``, Brent 1973); the allowable actuator error eps_d is the
-smallest of the three roots (eq. 5.2).
+smallest of the three roots (eq. 5.2).  The error model is a parameter
+(:data:`deltalib.objectives.ERROR_MODELS`): ``"geometric"`` (Algorithm 1, the default)
+or ``"first_order"``.
 
 **Cascade**: :func:`design` runs Level 1, then Level 2 on *every* Pareto member, checks
 each member's whole box with :func:`deltalib.workspace.box_check`, and selects, among the
-members whose whole W_P lies inside W, the one with the largest eps_d (ties: the smaller
-kappa_s^W).  Rationale: all members are Pareto-optimal for stiffness, so the remaining
+members whose whole W_P lies inside W, the one with the largest eps_d (ties: the better
+first objective, then the next; with the default objectives, the smaller kappa_s^W).
+Rationale: all members are Pareto-optimal for stiffness, so the remaining
 requirement, the accuracy of Table 6-1, is best served by the design that tolerates the
 coarsest actuators; and the eight-corner test of Level 1 does not prove W_P inside W (the
 workspace is not convex), so a member whose box leaves W is not selectable.  The thesis
 leaves the choice to "other design considerations" (section 6.4).
+
+Orders: the Pareto members are listed best first in the first objective (by increasing
+kappa_s^W for the default pair), ties by the next objective.
 """
 
 from __future__ import annotations
@@ -45,19 +54,29 @@ from dataclasses import dataclass, field
 from typing import Callable, NamedTuple
 
 import numpy as np
+from pymoo.algorithms.moo.nsga2 import NSGA2
+from pymoo.core.callback import Callback
+from pymoo.core.problem import Problem
+from pymoo.operators.crossover.sbx import SBX
+from pymoo.operators.mutation.pm import PM
+from pymoo.optimize import minimize
 from scipy import optimize
 
 from . import casestudy
+from . import objectives as _objectives
 from .accuracy import workspace_errors
 from .config import DesignConfig
 from .errors import DeltaError, GeometryError
 from .geometry import Geometry
-from .stiffness import grid_indices, workspace_indices
+from .objectives import GridPoints, Objective
+from .stiffness import workspace_indices
 from .workspace import box_check, box_corners, box_grid, h
 
 __all__ = [
     "DesignError",
     "PLACEHOLDER_F",
+    "CONSTRAINT_NAMES",
+    "DeltaDesignProblem",
     "Level1Result",
     "Level2Result",
     "Member",
@@ -74,8 +93,11 @@ __all__ = [
     "GridStudy",
 ]
 
-#: Objective values (-eta_s^W, kappa_s^W) given to a design that fails a constraint.
-PLACEHOLDER_F = (1.0, 1.0e12)
+#: Objective values (kappa_s^W, -eta_s^W) given, with the default objectives, to a design
+#: that fails a constraint (each objective's ``placeholder``, in the order of the config).
+PLACEHOLDER_F = tuple(_objectives.OBJECTIVES[n].placeholder for n in _objectives.DEFAULT_OBJECTIVES)
+#: The three inequality constraints of Level 1 (feasible when <= 0), in order.
+CONSTRAINT_NAMES = ("assembly", "workspace", "grid")
 _AXES = ("x", "y", "z")
 _VAR_NAMES = ("a", "b", "R", "r")
 
@@ -106,18 +128,25 @@ def _grid_axes(config: DesignConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return tuple(np.linspace(-s / 2, s / 2, int(k)) for s, k in zip(config.box, config.grid))
 
 
-def evaluate_design(geometry: Geometry, config: DesignConfig, axes=None):
+def evaluate_design(geometry: Geometry, config: DesignConfig, axes=None, *, backend: str = "auto"):
     """Level 1 evaluation of one design: ``(F, G)``.
 
-    ``F`` = (-eta_s^W, kappa_s^W) (or :data:`PLACEHOLDER_F` when infeasible);
-    ``G`` = three constraint values, feasible when every one is <= 0:
-    [assembly (|R + a - r| - b) / b, workspace margin max h_i / (4 a^2 b^2) at the corners
-    (or over the box with ``constraint="box"``), 0 if every grid point of W_P is reachable
-    and regular else 1].  ``axes``: the axes of the grid of W_P about the origin (precomputed
-    by the optimiser); the grid is never built, :func:`deltalib.stiffness.grid_indices`
-    generates its points.  A grid point outside W or singular is reported by the stiffness kernel
-    itself, which then names it; such a design has no objectives.
+    ``F``: the objectives ``config.objectives`` in the form pymoo minimises (a "max"
+    objective negated; (kappa_s^W, -eta_s^W) by default), or each objective's placeholder
+    (:data:`PLACEHOLDER_F` by default) when the design is infeasible.
+    ``G`` = three constraint values (:data:`CONSTRAINT_NAMES`), feasible when every one
+    is <= 0: [assembly (|R + a - r| - b) / b, workspace margin max h_i / (4 a^2 b^2) at
+    the corners (the default, the thesis's test) or over the box with
+    ``constraint="box"``, 0 if every grid point of W_P is reachable and regular else 1].
+    ``axes``: the axes of the grid of W_P about the origin (precomputed by the
+    optimiser); the objectives receive the grid as its axes
+    (:class:`deltalib.objectives.GridPoints`), so the kappa_W / eta_W pass
+    (:func:`deltalib.stiffness.grid_indices`) never builds it, and objectives that reduce
+    the same measure share one kernel pass.  ``backend``: the stiffness kernels' backend
+    ("numpy", "numba" or "auto").
     """
+    objs = _objectives.resolve(config.objectives)
+    placeholder = tuple(o.placeholder for o in objs)
     a, b, R, r = geometry.a, geometry.b, geometry.R, geometry.r
     g_asm = (abs(R + a - r) - b) / b
     center = geometry.home if config.center is None else np.asarray(config.center, float)
@@ -126,13 +155,13 @@ def evaluate_design(geometry: Geometry, config: DesignConfig, axes=None):
     else:
         g_ws = box_check(geometry, config.box, center).worst_h / (4.0 * a * a * b * b)
     if g_ws >= 0.0:  # eq. 2.41 is strict: a corner on the boundary of W fails
-        return PLACEHOLDER_F, (g_asm, max(g_ws, 1e-16), 1.0)
+        return placeholder, (g_asm, max(g_ws, 1e-16), 1.0)
     axes = _grid_axes(config) if axes is None else axes
-    kappa_w, eta_w, valid = grid_indices(geometry, *(ax + c for ax, c in zip(axes, center)),
-                                         invalid="nan")
-    if not valid:  # a grid point outside W or singular: the objectives do not exist
-        return PLACEHOLDER_F, (g_asm, g_ws, 1.0)
-    return (-eta_w, kappa_w), (g_asm, g_ws, 0.0)
+    points = GridPoints(*(ax + c for ax, c in zip(axes, center)))
+    values = _objectives.evaluate(objs, geometry, points, backend=backend)
+    if values is None:  # a grid point outside W or singular: the objectives do not exist
+        return placeholder, (g_asm, g_ws, 1.0)
+    return tuple(o.minimised(values[o.name]) for o in objs), (g_asm, g_ws, 0.0)
 
 
 def dominates(f1, f2) -> bool:
@@ -141,20 +170,42 @@ def dominates(f1, f2) -> bool:
     return bool(np.all(f1 <= f2) and np.any(f1 < f2))
 
 
+def _order(objs, values: dict) -> np.ndarray:
+    """Indices best first in the first objective, ties by the next ones."""
+    keys = [o.better_first(values[o.name]) for o in objs]
+    return np.lexsort(keys[::-1])
+
+
+class _ByName:
+    """Objectives read as attributes (``result.kappa_W``) when they were chosen."""
+
+    def __getattr__(self, name):
+        objs = self.__dict__.get("objectives")
+        if objs is not None and name in _objectives.OBJECTIVES:
+            if name in objs:
+                return objs[name]
+            raise AttributeError(f"{name} is not an objective of this run "
+                                 f"(objectives: {', '.join(objs)})")
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+
 # --- Level 1 --------------------------------------------------------------------------
 @dataclass(frozen=True)
-class Level1Result:
+class Level1Result(_ByName):
     """The Pareto set of Level 1.
 
-    ``geometries``: the Pareto-optimal designs (sorted by increasing kappa_s^W);
-    ``eta_W``, ``kappa_W``: their objectives (eqs. 3.11, 3.9); ``constraints``: (n, 3)
+    ``geometries``: the Pareto-optimal designs, best first in the first objective, ties
+    by the next (by increasing kappa_s^W for the default objectives);
+    ``objectives``: dict name -> array of their values, in the order of
+    ``config.objectives``; each chosen objective also reads as an attribute
+    (``eta_W``, ``kappa_W`` by default, eqs. 3.11, 3.9); ``constraints``: (n, 3)
     constraint values of :func:`evaluate_design` (all <= 0); ``n_evaluations``: designs
-    evaluated; ``seconds``: wall time; ``config``: the settings used.
+    evaluated, as pymoo's evaluator counts them; ``seconds``: wall time; ``config``: the
+    settings used.
     """
 
     geometries: tuple
-    eta_W: np.ndarray
-    kappa_W: np.ndarray
+    objectives: dict
     constraints: np.ndarray
     n_evaluations: int
     seconds: float
@@ -163,43 +214,85 @@ class Level1Result:
     def __len__(self) -> int:
         return len(self.geometries)
 
-
-def _problem(config: DesignConfig, counter: list):
-    from pymoo.core.problem import Problem
-
-    axes = _grid_axes(config)
-    lower = np.array([config.bounds[k][0] for k in _VAR_NAMES])
-    upper = np.array([config.bounds[k][1] for k in _VAR_NAMES])
-
-    class _DeltaDesign(Problem):
-        def __init__(self):
-            super().__init__(n_var=4, n_obj=2, n_ieq_constr=3, xl=lower, xu=upper)
-
-        def _evaluate(self, X, out, *args, **kwargs):
-            F = np.empty((len(X), 2))
-            G = np.empty((len(X), 3))
-            for k, (a, b, R, r) in enumerate(X):
-                counter[0] += 1
-                try:
-                    geom = Geometry(a=a, b=b, R=R, r=r)
-                except GeometryError:  # cannot assemble at theta = 0
-                    F[k] = PLACEHOLDER_F
-                    G[k] = ((abs(R + a - r) - b) / b, 1.0, 1.0)
-                    continue
-                F[k], G[k] = evaluate_design(geom, config, axes)
-            out["F"], out["G"] = F, G
-
-    return _DeltaDesign()
+    @property
+    def F(self) -> np.ndarray:
+        """(n, m) objective values in the form pymoo minimises (a "max" objective negated)."""
+        objs = _objectives.resolve(self.objectives)
+        return np.column_stack([o.better_first(self.objectives[o.name]) for o in objs])
 
 
-def level1(config: DesignConfig | None = None, *, progress: Callable | None = None) -> Level1Result:
+class DeltaDesignProblem(Problem):
+    """Level 1 as a pymoo problem: variables a, b, R, r within the side constraints;
+    objectives ``objective_names`` (``config.objectives``, minimised in pymoo's form:
+    a "max" objective is negated); inequality constraints :data:`CONSTRAINT_NAMES`
+    (:func:`evaluate_design`).  ``backend``: the stiffness kernels' backend."""
+
+    var_names = _VAR_NAMES
+    constraint_names = CONSTRAINT_NAMES
+
+    def __init__(self, config: DesignConfig, *, backend: str = "auto") -> None:
+        self.config = config
+        self.backend = backend
+        self.objectives = _objectives.resolve(config.objectives)
+        self.objective_names = tuple(o.name for o in self.objectives)
+        self.axes = _grid_axes(config)
+        super().__init__(n_var=4, n_obj=len(self.objectives), n_ieq_constr=len(CONSTRAINT_NAMES),
+                         xl=np.array([config.bounds[k][0] for k in _VAR_NAMES]),
+                         xu=np.array([config.bounds[k][1] for k in _VAR_NAMES]), vtype=float)
+
+    def _evaluate(self, X, out, *args, **kwargs):
+        F = np.empty((len(X), self.n_obj))
+        G = np.empty((len(X), self.n_ieq_constr))
+        placeholder = tuple(o.placeholder for o in self.objectives)
+        for k, (a, b, R, r) in enumerate(X):
+            try:
+                geom = Geometry(a=a, b=b, R=R, r=r)
+            except GeometryError:  # cannot assemble at theta = 0
+                F[k] = placeholder
+                G[k] = ((abs(R + a - r) - b) / b, 1.0, 1.0)
+                continue
+            F[k], G[k] = evaluate_design(geom, self.config, self.axes, backend=self.backend)
+        out["F"], out["G"] = F, G
+
+
+def _bars(stages: dict):
+    """``progress=True``: one tqdm.auto bar per stage (a widget in a notebook, text on a
+    terminal).  ``stages``: stage -> (description, unit).  Returns ``(callback, close)``."""
+    from tqdm.auto import tqdm  # only when a bar is asked for: it probes for a notebook
+
+    bars: dict = {}
+
+    def callback(stage, i, n):
+        if stage not in bars:
+            desc, unit = stages[stage]
+            bars[stage] = tqdm(total=n, desc=desc, unit=unit)
+        bar = bars[stage]
+        bar.update(i - bar.n)
+        if i >= n:
+            bar.close()
+
+    def close():
+        for bar in bars.values():
+            bar.close()
+
+    return callback, close
+
+
+_STAGES = {"level1": ("Level 1 (NSGA-II)", "gen"), "level2": ("Level 2 (Brent)", "member")}
+
+
+def level1(config: DesignConfig | None = None, *, progress: Callable | bool | None = None,
+           backend: str = "auto") -> Level1Result:
     """Level 1 design by NSGA-II (sections 5.1, 6.1).
 
     Parameters
     ----------
     config : DesignConfig, default the thesis's case study (Table 6-3 settings,
-        80 x 80 x 40 grid, side constraints of section 6.1).
-    progress : callable(generation, generations), optional, called after each generation.
+        80 x 80 x 40 grid, side constraints of section 6.1, objectives kappa_W and eta_W,
+        the corner test as the workspace constraint).
+    progress : callable(generation, generations), called after each generation, or
+        True for a progress bar (tqdm.auto: a widget in a notebook), or None.
+    backend : the stiffness kernels' backend, "numpy", "numba" or "auto".
 
     The GA settings map onto pymoo as follows: population ``config.population``;
     ``config.generations`` generations (the run always goes the full count; the thesis's
@@ -210,27 +303,28 @@ def level1(config: DesignConfig | None = None, *, progress: Callable | None = No
 
     Raises :class:`DesignError` when the final population holds no feasible design.
     """
-    from pymoo.algorithms.moo.nsga2 import NSGA2
-    from pymoo.core.callback import Callback
-    from pymoo.operators.crossover.sbx import SBX
-    from pymoo.operators.mutation.pm import PM
-    from pymoo.optimize import minimize
-
     config = DesignConfig() if config is None else config
-    counter = [0]
-    problem = _problem(config, counter)
+    close = None
+    if progress is True:
+        bar, close = _bars(_STAGES)
+        progress = lambda i, n: bar("level1", i, n)  # noqa: E731
+    problem = DeltaDesignProblem(config, backend=backend)
     algorithm = NSGA2(pop_size=config.population, crossover=SBX(prob=config.crossover, eta=15),
                       mutation=PM(prob=1.0, prob_var=config.mutation, eta=20),
                       eliminate_duplicates=True)
 
     class _Progress(Callback):
         def notify(self, algorithm):
-            if progress is not None:
+            if progress:
                 progress(algorithm.n_gen, config.generations)
 
     start = time.perf_counter()
-    res = minimize(problem, algorithm, ("n_gen", config.generations), seed=config.seed,
-                   callback=_Progress(), verbose=False, save_history=False)
+    try:
+        res = minimize(problem, algorithm, ("n_gen", config.generations), seed=config.seed,
+                       callback=_Progress(), verbose=False, save_history=False)
+    finally:
+        if close is not None:
+            close()
     seconds = time.perf_counter() - start
     opt = res.opt
     G = np.empty((0, 3)) if opt is None else opt.get("G")
@@ -241,10 +335,12 @@ def level1(config: DesignConfig | None = None, *, progress: Callable | None = No
                           f"for the box {list(config.box)} after {config.generations} generations "
                           f"(workspace constraint: {config.constraint})")
     X, F, G = opt.get("X")[feasible], opt.get("F")[feasible], G[feasible]
-    order = np.lexsort((-F[:, 0], F[:, 1]))
-    X, F, G = X[order], F[order], G[order]
-    geoms = tuple(Geometry(a=x[0], b=x[1], R=x[2], r=x[3]) for x in X)
-    return Level1Result(geoms, -F[:, 0], F[:, 1].copy(), G, counter[0], seconds, config)
+    objs = problem.objectives
+    values = {o.name: o.better_first(F[:, j]) for j, o in enumerate(objs)}  # undo the negation
+    order = _order(objs, values)
+    geoms = tuple(Geometry(a=x[0], b=x[1], R=x[2], r=x[3]) for x in X[order])
+    return Level1Result(geoms, {name: v[order] for name, v in values.items()}, G[order],
+                        int(res.algorithm.evaluator.n_eval), seconds, config)
 
 
 # --- Level 2 --------------------------------------------------------------------------
@@ -255,13 +351,15 @@ class Level2Result:
     ``eps_d_rad``: the largest eps with every per-axis error within its target, the
     smallest root; ``roots_rad``: the root of f_x, f_y, f_z, or None for an axis whose
     target holds over the whole interval; ``axis``: the axis that sets eps_d;
-    ``notes``: one line per axis without a root.  Degrees via ``eps_d_deg``, ``roots_deg``.
+    ``notes``: one line per axis without a root; ``model``: the error model's name
+    (:data:`deltalib.objectives.ERROR_MODELS`).  Degrees via ``eps_d_deg``, ``roots_deg``.
     """
 
     eps_d_rad: float
     roots_rad: tuple
     axis: str
     notes: tuple = ()
+    model: str = _objectives.DEFAULT_ERROR_MODEL
 
     @property
     def eps_d_deg(self) -> float:
@@ -271,9 +369,15 @@ class Level2Result:
     def roots_deg(self) -> list:
         return [None if x is None else math.degrees(x) for x in self.roots_rad]
 
+    def as_dict(self) -> dict:
+        """JSON-ready: ``eps_d_deg``, ``roots_deg``, ``axis``, ``notes``, ``model``."""
+        return {"eps_d_deg": self.eps_d_deg, "roots_deg": self.roots_deg, "axis": self.axis,
+                "notes": list(self.notes), "model": self.model}
+
 
 def level2(geometry: Geometry, targets, *, box, center=None, grid=casestudy.GRID,
-           eps_deg=casestudy.EPS_INTERVAL_DEG, xtol_rad: float = 1e-12) -> Level2Result:
+           eps_deg=casestudy.EPS_INTERVAL_DEG, xtol_rad: float = 1e-12,
+           model=_objectives.DEFAULT_ERROR_MODEL, backend: str = "auto") -> Level2Result:
     """Level 2 design (sections 5.2, 6.2): eps_d by Brent's method on eq. 5.1.
 
     Parameters
@@ -281,10 +385,15 @@ def level2(geometry: Geometry, targets, *, box, center=None, grid=casestudy.GRID
     geometry : the design G*.
     targets : (dx, dy, dz) largest allowed errors along x, y, z, length unit (Table 6-1).
     box, center, grid : the prescribed workspace W_P and its grid (centre default: the
-        home position); u, v, w of eq. 5.1 are the largest errors over this grid
-        (:func:`deltalib.accuracy.workspace_errors`, Algorithm 1 at every point).
+        home position); u, v, w of eq. 5.1 are the largest errors over this grid by the
+        error model.
     eps_deg : search interval [eps_lo, eps_hi] in degrees (thesis: [0.001, 0.5]).
     xtol_rad : absolute tolerance of each root, radians.
+    model : the error model, a name in :data:`deltalib.objectives.ERROR_MODELS` or an
+        :class:`~deltalib.objectives.ErrorModel`: ``"geometric"`` (default, Algorithm 1
+        at every point, :func:`deltalib.accuracy.workspace_errors`) or ``"first_order"``.
+    backend : the error kernels' backend ("numpy", "numba", "auto"), for the models
+        that have two.
 
     Returns a :class:`Level2Result`.  Raises :class:`DesignError` naming the axis when a
     target is exceeded already at eps_lo (no eps in the interval meets it), or when every
@@ -297,13 +406,14 @@ def level2(geometry: Geometry, targets, *, box, center=None, grid=casestudy.GRID
     if not (math.isfinite(lo_deg) and math.isfinite(hi_deg) and 0.0 < lo_deg < hi_deg < 90.0):
         raise DesignError(f"eps interval must satisfy 0 < eps_lo < eps_hi < 90 degrees; got {[lo_deg, hi_deg]}")
     lo, hi = math.radians(lo_deg), math.radians(hi_deg)
+    em = _objectives.error_model(model)
     points = prescribed_points(geometry, box, center, grid)
+    largest = em.prepare(geometry, points, backend)
     cache: dict[float, np.ndarray] = {}
 
     def errors(eps: float) -> np.ndarray:
         if eps not in cache:
-            e = workspace_errors(geometry, points, eps)
-            cache[eps] = np.array([e.dx, e.dy, e.dz])
+            cache[eps] = np.asarray(largest(eps), float)
         return cache[eps]
 
     f_lo, f_hi = errors(lo) - targets, errors(hi) - targets
@@ -330,7 +440,7 @@ def level2(geometry: Geometry, targets, *, box, center=None, grid=casestudy.GRID
                           f"{hi_deg:g} deg: {np.round(errors(hi), 6).tolist()})")
     eps_d, axis = min(found)
     return Level2Result(float(eps_d), tuple(None if x is None else float(x) for x in roots),
-                        _AXES[axis], tuple(notes))
+                        _AXES[axis], tuple(notes), em.name)
 
 
 def error_curves(geometry: Geometry, points, eps_rad) -> np.ndarray:
@@ -394,14 +504,15 @@ def grid_study(geometry: Geometry, box, grids, center=None) -> GridStudy:
 
 # --- the cascade ----------------------------------------------------------------------
 @dataclass(frozen=True)
-class Member:
-    """One Pareto member with its Level 2 answer (``level2`` is None and ``level2_error``
-    says why when Level 2 has no answer for it) and ``box_inside``, whether the whole box
-    W_P lies inside W (:func:`deltalib.workspace.box_check`)."""
+class Member(_ByName):
+    """One Pareto member: its ``geometry``, ``objectives`` (dict name -> value; each chosen
+    objective also reads as an attribute, ``eta_W`` and ``kappa_W`` by default), its
+    Level 2 answer ``level2`` (None, and ``level2_error`` says why, when Level 2 has no
+    answer for it) and ``box_inside``, whether the whole box W_P lies inside W
+    (:func:`deltalib.workspace.box_check`)."""
 
     geometry: Geometry
-    eta_W: float
-    kappa_W: float
+    objectives: dict
     level2: Level2Result | None
     level2_error: str | None = None
     box_inside: bool = True
@@ -411,8 +522,23 @@ class Member:
         """Level 2 has an answer and the whole box is inside W."""
         return self.level2 is not None and self.box_inside
 
+    @property
+    def eps_d_deg(self) -> float | None:
+        """The allowable actuator error in degrees, or None without a Level 2 answer."""
+        return None if self.level2 is None else self.level2.eps_d_deg
+
     def as_dict(self) -> dict:
-        d = dict(self.geometry.as_dict(), eta_W=float(self.eta_W), kappa_W=float(self.kappa_W))
+        """JSON-ready: a, b, R, r; ``eta_W`` and ``kappa_W`` when they are objectives (the
+        layout before objectives were named); ``objectives`` (name -> value); ``eps_d_deg``
+        (None without a Level 2 answer), ``box_inside``, ``level2_error`` (None or why)
+        and ``level2`` (:meth:`Level2Result.as_dict`, with the limiting ``axis``, or None)."""
+        d = self.geometry.as_dict()
+        d.update({k: float(self.objectives[k]) for k in ("eta_W", "kappa_W") if k in self.objectives})
+        d["objectives"] = {k: float(v) for k, v in self.objectives.items()}
+        d["eps_d_deg"] = self.eps_d_deg
+        d["box_inside"] = bool(self.box_inside)
+        d["level2_error"] = self.level2_error
+        d["level2"] = None if self.level2 is None else self.level2.as_dict()
         return d
 
 
@@ -427,34 +553,61 @@ class DesignResult:
     seconds: float
 
     def as_dict(self) -> dict:
-        """The JSON layout of ``deltalib design --json``."""
-        sel = dict(self.selected.as_dict(), eps_d_deg=self.selected.level2.eps_d_deg)
-        return {"pareto": [m.as_dict() for m in self.members], "selected": sel,
-                "seconds": float(self.seconds)}
+        """The JSON layout of ``deltalib design --json``: ``pareto`` (the members'
+        :meth:`Member.as_dict`), ``selected`` (the same for the selected member),
+        ``seconds``, and ``objectives`` (name, sense, unit, description of each, in
+        order), ``level2_model``, ``n_evaluations`` (designs Level 1 evaluated)."""
+        config = self.level1.config
+        return {"pareto": [m.as_dict() for m in self.members], "selected": self.selected.as_dict(),
+                "seconds": float(self.seconds),
+                "objectives": [{"name": o.name, "sense": o.sense, "unit": o.unit,
+                                "description": o.description}
+                               for o in _objectives.resolve(config.objectives)],
+                "level2_model": config.error_model, "n_evaluations": int(self.level1.n_evaluations)}
 
 
-def design(config: DesignConfig | None = None, *, progress: Callable | None = None) -> DesignResult:
+def design(config: DesignConfig | None = None, *, progress: Callable | bool | None = None,
+           backend: str = "auto") -> DesignResult:
     """The bi-level cascade: Level 1, Level 2 on every Pareto member, and the selection.
 
-    ``progress(stage, i, n)`` is called with stage "level1" after each generation and
-    "level2" after each member.  The selected member is, among the members whose whole box
-    is inside W and for which Level 2 has an answer, the one with the largest eps_d (ties:
-    the smaller kappa_s^W).  Raises :class:`DesignError` if no member is selectable.
+    ``progress``: a callable ``progress(stage, i, n)``, called with stage "level1" after
+    each generation and "level2" after each member; or True for progress bars (tqdm.auto:
+    widgets in a notebook, text on a terminal); or None.  ``backend``: the kernels'
+    backend ("numpy", "numba", "auto").  Level 2 uses ``config.error_model``.
+
+    The selected member is, among the members whose whole box is inside W and for which
+    Level 2 has an answer, the one with the largest eps_d; ties go to the better first
+    objective, then the next (the smaller kappa_s^W with the default objectives).
+    Raises :class:`DesignError` if no member is selectable.
     """
     config = DesignConfig() if config is None else config
+    close = None
+    if progress is True:
+        progress, close = _bars(_STAGES)
+    try:
+        return _design(config, progress, backend)
+    finally:
+        if close is not None:
+            close()
+
+
+def _design(config: DesignConfig, progress, backend: str) -> DesignResult:
     start = time.perf_counter()
-    cb1 = None if progress is None else (lambda i, n: progress("level1", i, n))
-    l1 = level1(config, progress=cb1)
+    cb1 = None if not progress else (lambda i, n: progress("level1", i, n))
+    l1 = level1(config, progress=cb1, backend=backend)
+    names = tuple(l1.objectives)
     members = []
-    for k, (g, eta, kappa) in enumerate(zip(l1.geometries, l1.eta_W, l1.kappa_W)):
+    for k, g in enumerate(l1.geometries):
+        values = {name: float(l1.objectives[name][k]) for name in names}
         inside = box_check(g, config.box, config.center).box_inside
         try:
             res = level2(g, config.targets, box=config.box, center=config.center,
-                         grid=config.grid, eps_deg=config.eps_deg)
-            members.append(Member(g, float(eta), float(kappa), res, None, inside))
+                         grid=config.grid, eps_deg=config.eps_deg, model=config.error_model,
+                         backend=backend)
+            members.append(Member(g, values, res, None, inside))
         except DesignError as exc:
-            members.append(Member(g, float(eta), float(kappa), None, str(exc), inside))
-        if progress is not None:
+            members.append(Member(g, values, None, str(exc), inside))
+        if progress:
             progress("level2", k + 1, len(l1))
     ok = [m for m in members if m.selectable]
     if not ok:
@@ -463,5 +616,7 @@ def design(config: DesignConfig | None = None, *, progress: Callable | None = No
         raise DesignError(f"no Pareto member is selectable: of {len(members)} members, "
                           f"{sum(m.box_inside for m in members)} have the whole box inside W and "
                           f"{sum(m.level2 is not None for m in members)} a Level 2 answer, but none both")
-    selected = min(ok, key=lambda m: (-m.level2.eps_d_rad, m.kappa_W))
+    objs = _objectives.resolve(names)
+    selected = min(ok, key=lambda m: (-m.level2.eps_d_rad,
+                                      *(float(o.better_first(m.objectives[o.name])) for o in objs)))
     return DesignResult(tuple(members), selected, l1, time.perf_counter() - start)
