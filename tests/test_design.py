@@ -138,7 +138,8 @@ def test_infeasible_designs_get_placeholder():
     F, G = evaluate_design(small, cfg)
     assert F == PLACEHOLDER_F and G[1] > 0 and G[2] == 1.0
     F, G = evaluate_design(G_STAR, cfg)
-    assert max(G) <= 0 and F[0] < 0 and F[1] > 0
+    F = dict(zip(cfg.objectives, F))  # pymoo's form, keyed by name: eta_W negated
+    assert max(G) <= 0 and F["eta_W"] < 0 and F["kappa_W"] > 0
 
 
 def test_box_constraint_option():
@@ -161,9 +162,16 @@ def test_cascade_selects_largest_eps_d():
     assert [m.box_inside for m in res.members] == [box_check(m.geometry, SMALL.box).box_inside
                                                    for m in res.members]
     d = res.as_dict()
-    assert set(d) == {"pareto", "selected", "seconds"}
-    assert set(d["selected"]) == {"a", "b", "R", "r", "eta_W", "kappa_W", "eps_d_deg"}
-    assert all(set(m) == {"a", "b", "R", "r", "eta_W", "kappa_W"} for m in d["pareto"])
+    assert set(d) >= {"pareto", "selected", "seconds"}
+    assert set(d["selected"]) >= {"a", "b", "R", "r", "eta_W", "kappa_W", "eps_d_deg"}
+    assert all(set(m) >= {"a", "b", "R", "r", "eta_W", "kappa_W"} for m in d["pareto"])
+    # every member carries its Level 2 answer, box check and objectives by name
+    for m, dm in zip(res.members, d["pareto"]):
+        assert dm["box_inside"] == m.box_inside and dm["objectives"] == m.objectives
+        assert dm["eps_d_deg"] == (None if m.level2 is None else m.level2.eps_d_deg)
+        assert dm["level2_error"] == m.level2_error
+        assert dm["level2"] is None or dm["level2"]["axis"] == m.level2.axis
+    assert d["selected"]["level2"]["axis"] == res.selected.level2.axis
 
 
 def test_cascade_unreachable_targets():
