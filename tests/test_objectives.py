@@ -245,3 +245,10 @@ def test_no_feasible_design_still_named_with_gci():
                         objectives=("gci",))
     with pytest.raises(DesignError, match="no feasible design"):
         level1(cfg)
+
+
+def test_gci_example_file():
+    from deltalib.config import load_config
+
+    cfg = load_config("examples/stiffness_and_gci.toml")
+    assert cfg == DesignConfig(objectives=("kappa_W", "gci"))
