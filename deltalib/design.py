@@ -68,7 +68,7 @@ from .accuracy import workspace_errors
 from .config import DesignConfig
 from .errors import DeltaError, GeometryError
 from .geometry import Geometry
-from .objectives import GridPoints, Objective
+from .objectives import GridPoints
 from .stiffness import workspace_indices
 from .workspace import box_check, box_corners, box_grid, h
 
