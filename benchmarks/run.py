@@ -30,7 +30,7 @@ from functools import partial
 
 import numpy as np
 
-from deltalib import accuracy, backend, design, kinematics, stiffness
+from deltalib import accuracy, backend, design, kinematics, objectives, stiffness
 from deltalib.config import DesignConfig
 from deltalib.geometry import Geometry
 from deltalib.workspace import THESIS_GRID, box_grid
@@ -181,13 +181,14 @@ def main(argv=None) -> int:
     l2 = {}
     for b in ("numba", "numpy"):
         timed = Timed(partial(accuracy.workspace_errors, backend=b))
-        design.workspace_errors, saved = timed, design.workspace_errors
+        objectives.workspace_errors, saved = timed, objectives.workspace_errors
         try:
             t = time.perf_counter()
-            res = design.level2(g, cfg.targets, box=cfg.box, grid=cfg.grid, eps_deg=cfg.eps_deg)
+            res = design.level2(g, cfg.targets, box=cfg.box, grid=cfg.grid, eps_deg=cfg.eps_deg,
+                                backend=b)
             l2[b] = (time.perf_counter() - t, timed.calls, timed.seconds, res)
         finally:
-            design.workspace_errors = saved
+            objectives.workspace_errors = saved
     (tf, nf, _, rf), (tn, nn, sn, rn) = l2["numba"], l2["numpy"]
     row("  Level 2", None, tf, tn, f"eps_d = {rf.eps_d_deg:.6f} deg (numpy {rn.eps_d_deg:.6f}), "
         f"{nf} grid evaluations; target <= {TARGETS['Level 2']} s")
@@ -196,16 +197,17 @@ def main(argv=None) -> int:
     # --- the whole case study, compiled; numpy extrapolated -------------------------------
     print(f"  the case study: Level 1 (population {cfg.population}, {cfg.generations} generations, "
           f"objectives over the grid at every evaluation), then Level 2 for every Pareto member")
+    # Level 1 evaluates its objectives, and Level 2 its error model, through deltalib.objectives
     w_idx = Timed(stiffness.grid_indices)
     w_err = Timed(accuracy.workspace_errors)
-    saved = design.grid_indices, design.workspace_errors
-    design.grid_indices, design.workspace_errors = w_idx, w_err
+    saved = objectives.grid_indices, objectives.workspace_errors
+    objectives.grid_indices, objectives.workspace_errors = w_idx, w_err
     try:
         t = time.perf_counter()
         res = design.design(cfg)
         t_case = time.perf_counter() - t
     finally:
-        design.grid_indices, design.workspace_errors = saved
+        objectives.grid_indices, objectives.workspace_errors = saved
     l1 = res.level1
     t_np_idx = per_eval["kappa_W, eta_W (Level 1 objective)"][1]
     l1_grid = w_idx.seconds  # all grid evaluations of the run happen in Level 1
