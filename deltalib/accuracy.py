@@ -19,6 +19,7 @@ Lengths are in the geometry's unit; ``eps_rad`` in radians.
 
 from __future__ import annotations
 
+import math
 from itertools import product
 from typing import NamedTuple
 
@@ -175,7 +176,7 @@ def geometric_error(geometry: Geometry, points, eps_rad, *, invalid: str = "rais
         e = float(eps)
         out, status, measure = _backend.kernels().map_values(
             ERRORS, P0.reshape(-1, 3), geometry.a, geometry.b, geometry.R, geometry.r,
-            np.cos(e), np.sin(e))
+            math.cos(e), math.sin(e))
         shape = P0.shape[:-1]
         res = ErrorBounds(*(x.reshape(shape) for x in out))
         if invalid == "nan":
@@ -273,7 +274,7 @@ def workspace_errors(geometry: Geometry, points, eps_rad, *, chunk: int = 65536,
             e = float(eps)
             # finiteness is checked inside the kernel (a non-finite point has its own status)
             red = _backend.kernels().reduce_values(
-                ERRORS, P, geometry.a, geometry.b, geometry.R, geometry.r, np.cos(e), np.sin(e))
+                ERRORS, P, geometry.a, geometry.b, geometry.R, geometry.r, math.cos(e), math.sin(e))
             raise_first(red.status, P, geometry=geometry, measure=red.measure, where=red.where,
                         flat_message=True, eps=eps)
             return ErrorBounds(*(float(v) for v in red.values))
