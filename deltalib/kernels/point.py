@@ -23,6 +23,7 @@ Lengths in the geometry's unit, angles in radians.  Imports numpy, math and its 
 import math
 
 import numpy as np
+from numpy.polynomial import chebyshev
 
 from .jit import inline, jit
 from .status import (COLLINEAR_TOL, NO_ASSEMBLY, REACH_TOL, SINGULAR_I, SINGULAR_II,
@@ -117,8 +118,6 @@ def pose(x, y, z, a, b, R, r):
 def _third_angle_fit(degree: int = 8) -> tuple:
     """Power-basis coefficients, in t = 2 rr - 1, of the Chebyshev interpolant of
     cos(acos(rr) / 3) on rr in [0, 1] (analytic there: 4 f^3 - 3 f = rr has a simple root)."""
-    from numpy.polynomial import chebyshev
-
     nodes = np.cos(np.pi * (np.arange(64) + 0.5) / 64)
     coef = chebyshev.chebfit(nodes, np.cos(np.arccos(0.5 * (nodes + 1.0)) / 3.0), degree)
     return tuple(float(c) for c in chebyshev.cheb2poly(coef))
