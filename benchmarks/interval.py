@@ -24,7 +24,8 @@ import sys
 
 import numpy as np
 
-from deltalib import Geometry, interval, thesis
+from deltalib import Geometry, casestudy
+from deltalib.book.studies import cost_comparison
 
 
 def _triple(text):
@@ -36,17 +37,18 @@ def _triple(text):
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--grid", type=_triple, default=(80, 80, 40), help="Level 2 grid of W_P (default 80,80,40)")
+    p.add_argument("--grid", type=_triple, default=casestudy.GRID,
+                   help="Level 2 grid of W_P (default: the thesis's, %s)" % ",".join(map(str, casestudy.GRID)))
     p.add_argument("--rtol", type=float, default=0.05, help="relative gap of the accuracy branch and bound")
     p.add_argument("--tol", type=float, default=1.0, help="width of the SIVIA paving, cm")
     p.add_argument("--max-boxes", type=int, default=40000)
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     args = p.parse_args(argv)
 
-    a, b, R, r = thesis.SELECTED  # Table 6-4 row 1 read as [a b R r]
+    a, b, R, r = casestudy.SELECTED  # Table 6-4 row 1 read as [a b R r]
     g = Geometry(a=a, b=b, R=R, r=r)
-    out = interval.cost_comparison(g, thesis.TABLE_6_1, thesis.TABLE_6_2, grid=args.grid, tol=args.tol,
-                                   rtol=args.rtol, max_boxes=args.max_boxes)
+    out = cost_comparison(g, casestudy.TARGETS, casestudy.BOX, grid=args.grid, tol=args.tol,
+                          rtol=args.rtol, max_boxes=args.max_boxes)
     l2, cb, ac = out["level2"], out["containment"], out["accuracy"]
     machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} logical CPUs, Python {platform.python_version()}"
     if args.json:
@@ -56,7 +58,7 @@ def main(argv=None) -> int:
                           **{k: {kk: plain(vv) for kk, vv in d.items() if kk != "certificate"}
                              for k, d in out.items()}}))
         return 0
-    print(f"design {g}, targets {thesis.TABLE_6_1} cm, W_P {thesis.TABLE_6_2} cm at home")
+    print(f"design {g}, targets {casestudy.TARGETS} cm, W_P {casestudy.BOX} cm at home")
     print(f"machine: {machine}")
     print(f"{'method':44s} {'seconds':>9s} {'work':>18s}  answer")
     print(f"{'Level 2, Brent on the grid':44s} {l2['seconds']:9.3f} {l2['points']:>11d} points  "

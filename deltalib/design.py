@@ -70,8 +70,6 @@ __all__ = [
     "dominates",
     "error_curves",
     "worst_error_points",
-    "grid_study",
-    "GridStudy",
 ]
 
 #: Objective values (-eta_s^W, kappa_s^W) given to a design that fails a constraint.
@@ -360,36 +358,6 @@ def worst_error_points(geometry: Geometry, points, eps_rad: float, *, chunk: int
             if d[k] > best[i]:
                 best[i], where[i] = d[k], P[start + k]
     return where, best
-
-
-class GridStudy(NamedTuple):
-    """Result of :func:`grid_study`: ``counts``, ``kappa_W``, ``eta_W`` over the grids on
-    which every point is reachable and regular, and ``failures``, a list of
-    (count, message) for the grids on which some point is not."""
-
-    counts: np.ndarray
-    kappa_W: np.ndarray
-    eta_W: np.ndarray
-    failures: list
-
-
-def grid_study(geometry: Geometry, box, grids, center=None) -> GridStudy:
-    """kappa_s^W and eta_s^W of one design on successively finer grids of W_P, for the
-    grid-convergence study behind the thesis's choice of 256,000 points (section 6.1).
-
-    A grid with a point outside W (or singular) is not dropped silently: it is listed in
-    ``failures`` with the error that names the point."""
-    counts, kap, eta, failures = [], [], [], []
-    for n in grids:
-        try:
-            k, e = workspace_indices(geometry, prescribed_points(geometry, box, center, n))
-        except DeltaError as exc:
-            failures.append((int(np.prod(n)), str(exc)))
-            continue
-        counts.append(int(np.prod(n)))
-        kap.append(k)
-        eta.append(e)
-    return GridStudy(np.array(counts), np.array(kap), np.array(eta), failures)
 
 
 # --- the cascade ----------------------------------------------------------------------

@@ -319,7 +319,7 @@ def test_mirror_residual_of_a_symmetric_and_a_skewed_map():
 # --- the live explorers of chapters 3 and 4 ------------------------------------------
 @pytest.mark.parametrize("name", ["stiffness_explorer", "error_explorer"])
 def test_map_explorers_redraw_and_report_bad_geometry(name):
-    from deltalib import widgets
+    from deltalib.book import widgets
 
     box = getattr(widgets, name)(n=60)
     sliders_ab, _, _, _, info, plot = box.children

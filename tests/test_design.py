@@ -210,12 +210,13 @@ def test_config_file_errors(tmp_path):
     assert cfg.seed == 7 and cfg.targets == (0.175, 0.175, 0.3) and cfg.population == 20
 
 
-# --- the Appendix re-implementation (deltalib.thesis) -----------------------------------
+# --- the Appendix re-implementation (deltalib.book.thesis) ------------------------------
 def test_appendix_jacobian_corrected_is_ours_and_printed_one_is_not():
-    from deltalib import thesis
+    from deltalib import casestudy
+    from deltalib.book import thesis
     from deltalib.kinematics import jacobian
 
-    a, b, f, e = thesis.SELECTED
+    a, b, f, e = casestudy.SELECTED
     g = Geometry(a=a, b=b, R=f, r=e)
     P = np.array([[10.0, 10.0, 75.0], [3.0, -5.0, 60.0], [-12.0, 8.0, 80.0]])
     J = jacobian(g, P)
@@ -232,7 +233,7 @@ def test_appendix_jacobian_corrected_is_ours_and_printed_one_is_not():
 
 # --- helpers behind the chapters -------------------------------------------------------
 def test_grid_study_lists_failing_grids():
-    from deltalib.design import grid_study
+    from deltalib.book.studies import grid_study
 
     # corners and the 80 x 80 x 40 grid inside W, but a pocket near the top face is not
     g = Geometry(a=44.98647480635361, b=55.005151861442314, R=13.135441819683905, r=9.135401199303033)
@@ -260,7 +261,7 @@ def test_worst_error_points_match_maxima():
 
 
 def test_design_explorer_follows_level2():
-    from deltalib.widgets import design_explorer
+    from deltalib.book.widgets import design_explorer
 
     w = design_explorer([G_STAR], grid=COARSE)
     pick, sliders, info, plot = w.children

@@ -252,16 +252,16 @@ def test_mirror_symmetry_used_for_centred_boxes():
 
 
 def test_paving_figures_draw_what_the_paving_holds():
-    from deltalib import plots
+    from deltalib.book import figures
 
     res = interval.certify_box(FOOL, (40, 40, 30), tol=2.0)
     levels = [res.lo[2], res.lo[2] + 0.5]
-    fig = plots.paving_slices(res, levels)
+    fig = figures.paving_slices(res, levels)
     assert len(fig.data) == 3 * len(levels) and len(fig.layout.sliders[0].steps) == len(levels)
     # each rectangle is 5 points and a gap; the boundary boxes cut by the first plane
     bd = res.boundary
     cut = ((bd[:, 0, 2] <= levels[0]) & (bd[:, 1, 2] >= levels[0])).sum()
     assert len(fig.data[1].x) == 6 * cut
-    fig3 = plots.paving_3d(res)
+    fig3 = figures.paving_3d(res)
     mesh = [t for t in fig3.data if t.type == "mesh3d"]
     assert sum(len(t.i) for t in mesh) == 12 * (len(res.boundary) + len(res.outside))

@@ -554,12 +554,12 @@ def test_nan_modes_return_nan_and_the_right_mask():
     assert np.allclose(P[ok][:5], fk(CASE, th[ok][:5]))
 
 
-# --- the thesis's printed Jacobian formulas (deltalib.thesis) -----------------------
+# --- the thesis's printed Jacobian formulas (deltalib.book.thesis) ------------------
 def test_printed_jacobian_variants_against_finite_differences():
     """The Appendix's rows with eq. 2.38 give our J; with eq. 2.35 they give -J (the
     omega = -theta_dot convention of eq. 2.34); eq. 2.33's rows give no Jacobian of this
     robot, except in leg 1's row, where sin(phi_1) = 0 hides the sign error."""
-    from deltalib.thesis import fd_jacobian, jacobian_variants
+    from deltalib.book.thesis import fd_jacobian, jacobian_variants
 
     P = CASE.home + np.array([[12.0, -8.0, 6.0], [-20.0, 15.0, -10.0], [5.0, 25.0, 12.0]])
     J = jacobian(CASE, P)

@@ -12,7 +12,7 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
 from deltalib import DeltaError, Geometry, InputError, ik
-from deltalib.thesis import h_as_printed, mobility
+from deltalib.book.thesis import h_as_printed, mobility
 from deltalib.workspace import (THESIS_GRID, box_check, box_corners, box_grid, h, inside,
                                 sample_workspace, workspace_field)
 

@@ -1,4 +1,4 @@
-"""Plotting helpers for the deltalib notebooks and book.
+"""The book's figures: plotly figure builders of the chapters, and how they are shown.
 
 ``show(fig)`` displays a plotly figure so that it is interactive in JupyterLab
 (plotly's own mimetype renderer) *and* drawn in the static HTML book, offline:
@@ -16,7 +16,32 @@ import html as _html
 import itertools as _itertools
 import json as _json
 
-__all__ = ["show"]
+__all__ = [
+    "figure_bundle",
+    "show",
+    "pareto_front",
+    "workspace_and_box",
+    "grid_convergence",
+    "level2_curves",
+    "worst_error_locations",
+    "design_members_figure",
+    "robot_points",
+    "robot_traces",
+    "robot_figure",
+    "robot_path_slider",
+    "workspace_presets",
+    "workspace_slice",
+    "plane_map",
+    "plane_map_slider",
+    "stiffness_ellipsoid_figure",
+    "input_output_region",
+    "mesh_study_figure",
+    "workspace_section",
+    "paving_slices",
+    "paving_3d",
+    "certified_leaves",
+    "cost_bars",
+]
 
 _COUNTER = _itertools.count(1)
 
@@ -76,29 +101,33 @@ def _html_for(fig, div_id: str, config: dict) -> str:
     )
 
 
-def show(fig, *, config: dict | None = None) -> None:
-    """Display a plotly figure in JupyterLab and in the static HTML book.
+def figure_bundle(fig, *, config: dict | None = None) -> dict:
+    """The mime bundle of a plotly figure, as a dict: plotly's JSON mimetype (drawn
+    interactively by JupyterLab), a self-contained HTML snippet (chosen by the book
+    build, which draws it with the vendored plotly.js) and a one-line text/plain.
 
-    The output bundle carries two representations: plotly's JSON mimetype
-    (drawn interactively by JupyterLab) and a self-contained HTML snippet
-    (chosen by the book build, which draws it with the vendored plotly.js).
-    """
+    ``config``: plotly.js config entries added to the defaults (responsive, no logo).
+    Used by :func:`show` and by the widgets' output areas."""
     import plotly.io as pio
-    from IPython.display import display
 
-    cfg = {"responsive": True, "displaylogo": False}
-    if config:
-        cfg.update(config)
+    cfg = {"responsive": True, "displaylogo": False, **(config or {})}
     spec = pio.to_json(fig, validate=False)
     # deterministic id: same notebook, same outputs (unique per page via the counter)
     digest = _hashlib.sha1(spec.encode("utf-8")).hexdigest()[:10]
     div_id = f"deltalib-fig-{next(_COUNTER)}-{digest}"
-    bundle = {
+    return {
         "application/vnd.plotly.v1+json": _json.loads(spec),
         "text/html": _html_for(fig, div_id, cfg),
         "text/plain": f"<plotly figure: {len(fig.data)} trace(s)>",
     }
-    display(bundle, raw=True)
+
+
+def show(fig, *, config: dict | None = None) -> None:
+    """Display a plotly figure in JupyterLab and in the static HTML book
+    (the bundle of :func:`figure_bundle`)."""
+    from IPython.display import display
+
+    display(figure_bundle(fig, config=config), raw=True)
 
 
 # --- the bi-level design (chapters 5-6) ------------------------------------------------
@@ -149,7 +178,6 @@ def workspace_and_box(geometry, box, center=None, *, n: int = 45, title=None):
     """The workspace W (zero isosurface of workspace_field) with the prescribed box W_P
     drawn inside it (cf. thesis Fig. 6-3); z points down, as in the thesis."""
     import plotly.graph_objects as go
-
 
     center = geometry.home if center is None else center
     fig = go.Figure()
@@ -264,17 +292,6 @@ def _segments(pairs):
     return xs, ys, zs
 
 
-def figure_bundle(fig, *, config: dict | None = None) -> dict:
-    """The mime bundle that :func:`show` displays, as a dict (for widgets' output areas)."""
-    import plotly.io as pio
-
-    cfg = {"responsive": True, "displaylogo": False, **(config or {})}
-    spec = pio.to_json(fig, validate=False)
-    div_id = f"deltalib-fig-{next(_COUNTER)}-{_hashlib.sha1(spec.encode('utf-8')).hexdigest()[:10]}"
-    return {"application/vnd.plotly.v1+json": _json.loads(spec), "text/html": _html_for(fig, div_id, cfg),
-            "text/plain": f"<plotly figure: {len(fig.data)} trace(s)>"}
-
-
 def robot_points(geometry, point, *, width: float | None = None):
     """Joint positions of the robot at end-effector position ``point`` (lower mode, IK branch).
 
@@ -286,12 +303,12 @@ def robot_points(geometry, point, *, width: float | None = None):
     """
     import numpy as np
 
-    from .geometry import E, F, as_points
-    from .kinematics import ik
+    from ..geometry import E, F, as_points
+    from ..kinematics import ik
 
     P = as_points(point, "point")
     if P.shape != (3,):
-        from .errors import InputError
+        from ..errors import InputError
 
         raise InputError(f"point must be one (x, y, z); got shape {P.shape}")
     theta = ik(geometry, P)
@@ -398,7 +415,7 @@ def robot_path_slider(geometry, points, *, labels=None, title=None):
 def _workspace_isosurface(geometry, n, name="W", visible=True):
     import plotly.graph_objects as go
 
-    from .workspace import workspace_field
+    from ..workspace import workspace_field
 
     pts, field = workspace_field(geometry, n)
     f4 = lambda v: v.ravel().astype("float32")  # half the bytes; ample for a drawing
@@ -455,7 +472,7 @@ def workspace_slice(geometry, z, *, printed=None, n: int = 121, title=None):
     import numpy as np
     import plotly.graph_objects as go
 
-    from .workspace import h
+    from ..workspace import h
 
     ext = max(geometry.R, geometry.r) + geometry.a + geometry.b
     xs = np.linspace(-ext, ext, n)
@@ -471,32 +488,6 @@ def workspace_slice(geometry, z, *, printed=None, n: int = 121, title=None):
                       xaxis_title="x", yaxis=dict(title="y", scaleanchor="x"),
                       height=520, legend=dict(x=0.0, y=1.12, orientation="h"))
     return fig
-
-
-def md_table(header, rows, *, fmt: str = ".4g"):
-    """A Markdown table (IPython ``Markdown``) of computed values; numbers formatted
-    with ``fmt``, None shown as a dash, strings as they are."""
-    from IPython.display import Markdown
-
-    def np_integer():
-        import numpy as np
-
-        return np.integer
-
-    def cell(v):
-        if v is None:
-            return "-"
-        if isinstance(v, bool):
-            return "yes" if v else "no"
-        if isinstance(v, (int, np_integer())):
-            return str(int(v))
-        if isinstance(v, float) or hasattr(v, "__float__"):
-            return format(float(v), fmt)
-        return str(v)
-
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(cell(v) for v in row) + " |" for row in rows]
-    return Markdown("\n".join(lines))
 
 
 # --- stiffness and accuracy maps (chapters 3-4) ----------------------------------------
@@ -564,7 +555,7 @@ def stiffness_ellipsoid_figure(geometry, point, *, k: float = 1.0, n: int = 40, 
     import numpy as np
     import plotly.graph_objects as go
 
-    from .stiffness import ellipsoid
+    from ..stiffness import ellipsoid
 
     ax, V = ellipsoid(geometry, point, k=k)
     u, v = np.meshgrid(np.linspace(0, 2 * np.pi, n), np.linspace(0, np.pi, n // 2))
@@ -599,8 +590,8 @@ def input_output_region(geometry, point, eps_rad, *, n: int = 9, title=None):
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
-    from .accuracy import CORNERS, _fk_in_mode_of
-    from .kinematics import ik
+    from ..accuracy import CORNERS, _fk_in_mode_of
+    from ..kinematics import ik
 
     P0 = np.asarray(point, float)
     theta0 = ik(geometry, P0)
@@ -635,20 +626,6 @@ def input_output_region(geometry, point, eps_rad, *, n: int = 9, title=None):
     return fig
 
 
-def ray_profiles(distances, series, *, title, yaxis_title, log_y=False):
-    """Line plot of quantities along rays: ``series`` maps a label to (distance, values)
-    or to values sharing ``distances``."""
-    import plotly.graph_objects as go
-
-    fig = go.Figure()
-    for label, val in series.items():
-        xs, ys = val if isinstance(val, tuple) else (distances, val)
-        fig.add_trace(go.Scatter(x=list(xs), y=list(ys), mode="lines+markers", name=label))
-    fig.update_layout(title=title, xaxis_title="distance from the z axis", yaxis_title=yaxis_title,
-                      height=420, yaxis_type="log" if log_y else None)
-    return fig
-
-
 def mesh_study_figure(nodes, deflection_mm, *, title=None):
     """Maximum end-point deflection against mesh size (thesis Table 3-3)."""
     import plotly.graph_objects as go
@@ -668,7 +645,7 @@ def workspace_section(geometry, *, y: float = 0.0, boxes=(), points=(), n: int =
     import numpy as np
     import plotly.graph_objects as go
 
-    from .workspace import h
+    from ..workspace import h
 
     ext = max(geometry.R, geometry.r) + geometry.a + geometry.b
     xs = np.linspace(-ext, ext, n)

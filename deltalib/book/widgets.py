@@ -1,4 +1,4 @@
-"""Live ipywidgets explorers for JupyterLab, one function per exploration.
+"""The book's live ipywidgets explorers for JupyterLab, one function per exploration.
 
 Each function returns a widget to display; the static HTML book shows the
 precomputed plotly figures of the same chapter instead.
@@ -6,7 +6,7 @@ precomputed plotly figures of the same chapter instead.
 
 from __future__ import annotations
 
-from . import casestudy
+from .. import casestudy
 
 
 # --- the bi-level design (chapters 5-6) ------------------------------------------------
@@ -21,8 +21,8 @@ def design_explorer(members, *, box=casestudy.BOX, center=None, grid=(20, 20, 10
     import ipywidgets as W
     import numpy as np
 
-    from .design import DesignError, error_curves, level2, prescribed_points
-    from .geometry import Geometry
+    from ..design import DesignError, error_curves, level2, prescribed_points
+    from ..geometry import Geometry
 
     geoms = [m if isinstance(m, Geometry) else m.geometry for m in members]
     labels = [(f"{k + 1}: a={g.a:.2f} b={g.b:.2f} R={g.R:.2f} r={g.r:.2f}", k) for k, g in enumerate(geoms)]
@@ -36,7 +36,7 @@ def design_explorer(members, *, box=casestudy.BOX, center=None, grid=(20, 20, 10
     cache = {}
 
     def update(*_):
-        from .plots import figure_bundle, level2_curves
+        from .figures import figure_bundle, level2_curves
 
         k = pick.value
         g = geoms[k]
@@ -74,14 +74,16 @@ def kinematics_explorer(geometry=None, point=None, *, n_workspace: int = 21):
     for them.  Returns the widget.
     """
     import importlib.util
+    from contextlib import nullcontext
 
     import ipywidgets as W
     import numpy as np
     import plotly.graph_objects as go
 
-    from .errors import DeltaError
-    from .geometry import Geometry
-    from .plots import _robot_scene, _robot_trace_data, _workspace_isosurface, robot_traces
+    from ..errors import DeltaError
+    from ..geometry import Geometry
+    from ..kinematics import ik
+    from .figures import _robot_scene, _robot_trace_data, _workspace_isosurface, robot_traces
 
     g0 = geometry or Geometry(a=30.0, b=70.0, R=20.0, r=10.0)
     p0 = np.asarray(g0.home if point is None else point, float)
@@ -92,8 +94,9 @@ def kinematics_explorer(geometry=None, point=None, *, n_workspace: int = 21):
                              layout=W.Layout(width="260px"))
 
     # the case study's side constraints (section 6.1) bound the geometry sliders
-    geo = {"a": slider("a", g0.a, 5, 45, 0.5, False), "b": slider("b", g0.b, 55, 95, 0.5, False),
-           "R": slider("R", g0.R, 10, 20, 0.25, False), "r": slider("r", g0.r, 5, 10, 0.25, False)}
+    steps = {"a": 0.5, "b": 0.5, "R": 0.25, "r": 0.25}
+    geo = {name: slider(name, getattr(g0, name), lo, hi, steps[name], False)
+           for name, (lo, hi) in casestudy.SIDE_CONSTRAINTS.items()}
     pos = [slider(n, float(v), lo, hi, 0.5, True)
            for n, v, lo, hi in (("x", p0[0], -60, 60), ("y", p0[1], -60, 60), ("z", p0[2], 0, 140))]
     show_w = W.Checkbox(value=True, description="show the workspace W")
@@ -111,7 +114,7 @@ def kinematics_explorer(geometry=None, point=None, *, n_workspace: int = 21):
 
     def render():
         if not live:  # replace the output area's content directly (no output capture)
-            from .plots import figure_bundle
+            from .figures import figure_bundle
 
             area.outputs = ({"output_type": "display_data", "data": figure_bundle(fig), "metadata": {}},)
 
@@ -125,10 +128,10 @@ def kinematics_explorer(geometry=None, point=None, *, n_workspace: int = 21):
         except DeltaError as exc:
             message.value = f"<span style='color:crimson'>{exc}</span>"
             return
-        theta = np.rad2deg(_robot_theta(g, p))
+        theta = np.rad2deg(ik(g, p))
         message.value = ("theta = (" + ", ".join(f"{t:.3f}" for t in theta) + ") deg; home z = "
                          f"{g.home[2]:.3f}")
-        with fig.batch_update() if live else _nullcontext():
+        with fig.batch_update() if live else nullcontext():
             for trace, d in zip(fig.data[:6], data):
                 trace.x, trace.y, trace.z = d["x"], d["y"], d["z"]
         render()
@@ -142,7 +145,7 @@ def kinematics_explorer(geometry=None, point=None, *, n_workspace: int = 21):
             return
         state["g"] = g
         iso = _workspace_isosurface(g, n_workspace)
-        with fig.batch_update() if live else _nullcontext():
+        with fig.batch_update() if live else nullcontext():
             w = fig.data[6]
             w.x, w.y, w.z, w.value = iso.x, iso.y, iso.z, iso.value
             w.visible = show_w.value
@@ -162,20 +165,6 @@ def kinematics_explorer(geometry=None, point=None, *, n_workspace: int = 21):
     return W.VBox([W.HBox(list(geo.values())), W.HBox(pos + [show_w]), message, area])
 
 
-def _robot_theta(g, p):
-    from .kinematics import ik
-
-    return ik(g, p)
-
-
-class _nullcontext:
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
-
-
 # --- stiffness and accuracy maps (chapters 3-4) -----------------------------------------
 def _geometry_sliders(a=30.0, b=70.0, R=20.0, r=10.0):
     import ipywidgets as W
@@ -193,8 +182,8 @@ def _map_explorer(quantities, compute, extra, *, title, n):
     import ipywidgets as W
     import numpy as np
 
-    from .errors import DeltaError
-    from .geometry import Geometry
+    from ..errors import DeltaError
+    from ..geometry import Geometry
 
     geo = _geometry_sliders()
     pick = W.Dropdown(options=list(quantities), value=list(quantities)[0], description="map")
@@ -204,8 +193,8 @@ def _map_explorer(quantities, compute, extra, *, title, n):
     plot = W.Output()
 
     def update(*_):
-        from .accuracy import plane_points
-        from .plots import figure_bundle, plane_map
+        from ..accuracy import plane_points
+        from .figures import figure_bundle, plane_map
 
         try:
             g = Geometry(a=geo[0].value, b=geo[1].value, R=geo[2].value, r=geo[3].value)
@@ -236,7 +225,7 @@ def stiffness_explorer(*, n: int = 224):
     z = const, live over a, b, R, r and z; n x n points (224^2 = 50,176 by default)."""
     import numpy as np
 
-    from .stiffness import stiffness_indices
+    from ..stiffness import stiffness_indices
 
     quantities = {"stiffness index kappa_s": "kappa_s", "log10 kappa_s": "log10 kappa_s",
                   "condition index eta_s": "eta_s"}
@@ -257,7 +246,7 @@ def error_explorer(*, n: int = 224):
     import ipywidgets as W
     import numpy as np
 
-    from .accuracy import first_order_error, geometric_error, inverse_condition
+    from ..accuracy import first_order_error, geometric_error, inverse_condition
 
     quantities = {"overall error": "overall", "dx": "dx", "dy": "dy", "dz": "dz",
                   "inverse condition number (2-norm)": "1/kappa_2",
@@ -287,8 +276,8 @@ def paving_explorer(*, box=casestudy.BOX):
     (:func:`deltalib.interval.certify_box`) with the paving's section at that height."""
     import ipywidgets as W
 
-    from .errors import DeltaError
-    from .geometry import Geometry
+    from ..errors import DeltaError
+    from ..geometry import Geometry
 
     geo = _geometry_sliders(a=39.2, b=56.2, R=16.1, r=5.4)
     tol = W.Dropdown(options=[4.0, 2.0, 1.0, 0.5], value=2.0, description="width (cm)")
@@ -298,9 +287,9 @@ def paving_explorer(*, box=casestudy.BOX):
     plot = W.Output()
 
     def update(*_):
-        from .interval import certify_box
-        from .plots import figure_bundle, paving_slices
-        from .workspace import box_check
+        from ..interval import certify_box
+        from .figures import figure_bundle, paving_slices
+        from ..workspace import box_check
 
         try:
             g = Geometry(a=geo[0].value, b=geo[1].value, R=geo[2].value, r=geo[3].value)

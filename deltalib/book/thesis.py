@@ -1,6 +1,7 @@
-"""The thesis as printed: its chapter 2 formulas, its published numbers and a faithful
-re-implementation of its Appendix A GA fitness, kept apart from the library so that the
-book can compare them with our models.
+"""The thesis as printed: its chapter 2 formulas and a faithful re-implementation of its
+Appendix A GA fitness, kept apart from the library so that the book can compare them with
+our models.  Its published numbers (Tables 6-1 to 6-4, side constraints, the selected
+design) are defined in :mod:`deltalib.casestudy`, which this module reads.
 
 Chapter 2 (``notebooks/01_kinematics.ipynb``):
 
@@ -42,28 +43,16 @@ import math
 
 import numpy as np
 
-from . import casestudy
-from .errors import DeltaError
-from .geometry import PHI, Geometry, as_angles, as_points
-from .kinematics import fk, ik
+from .. import casestudy
+from ..errors import DeltaError
+from ..geometry import PHI, Geometry, as_angles, as_points
+from ..kinematics import fk, ik
 
 __all__ = [
-    "TABLE_6_1", "TABLE_6_2", "TABLE_6_3", "TABLE_6_4", "SIDE_CONSTRAINTS", "APPENDIX_LB",
-    "APPENDIX_UB", "SELECTED", "EPS_D_DEG", "SECONDS", "appendix_point", "appendix_plane",
-    "appendix_jacobian", "appendix_indices", "appendix_fitness", "table_6_4_readings",
-    "dominated_rows", "mobility", "h_as_printed", "jacobian_variants", "fd_jacobian",
+    "appendix_point", "appendix_plane", "appendix_jacobian", "appendix_indices",
+    "appendix_fitness", "table_6_4_readings", "dominated_rows", "mobility", "h_as_printed",
+    "jacobian_variants", "fd_jacobian",
 ]
-
-TABLE_6_1 = casestudy.TARGETS
-TABLE_6_2 = casestudy.BOX
-TABLE_6_3 = casestudy.GA
-TABLE_6_4 = casestudy.TABLE_6_4
-SIDE_CONSTRAINTS = casestudy.SIDE_CONSTRAINTS
-APPENDIX_LB = casestudy.APPENDIX_LB
-APPENDIX_UB = casestudy.APPENDIX_UB
-SELECTED = casestudy.SELECTED
-EPS_D_DEG = casestudy.EPS_D_DEG
-SECONDS = casestudy.SECONDS
 
 _TAN30 = math.tan(math.radians(30.0))
 
@@ -141,7 +130,7 @@ def appendix_plane(a: float, b: float) -> float:
     return math.sqrt(b * b - a * a) + 1e-10
 
 
-def table_6_4_readings(grid=casestudy.GRID, box=TABLE_6_2, *, center: str = "home"):
+def table_6_4_readings(grid=casestudy.GRID, box=casestudy.BOX, *, center: str = "home"):
     """Each row of Table 6-4 read as [a b R r] and as [a b r R] (the header's order).
 
     ``center``: "home" (the box centred at the home position, section 6 and Fig. 6-1) or
@@ -152,12 +141,11 @@ def table_6_4_readings(grid=casestudy.GRID, box=TABLE_6_2, *, center: str = "hom
     """
     if center not in ("home", "appendix"):
         raise DeltaError(f"center={center!r}: choose 'home' or 'appendix'")
-    from .geometry import Geometry
-    from .stiffness import workspace_indices
-    from .workspace import box_check, box_grid
+    from ..stiffness import workspace_indices
+    from ..workspace import box_check, box_grid
 
     out = []
-    for (c1, c2, c3, c4), _ in TABLE_6_4:
+    for (c1, c2, c3, c4), _ in casestudy.TABLE_6_4:
         row = {}
         for name, (R, r) in (("abRr", (c3, c4)), ("abrR", (c4, c3))):
             g = Geometry(a=c1, b=c2, R=R, r=r)
@@ -177,7 +165,7 @@ def table_6_4_readings(grid=casestudy.GRID, box=TABLE_6_2, *, center: str = "hom
 def dominated_rows(pairs, *, maximise_eta: bool):
     """Indices of the (eta, kappa) pairs dominated by another pair, with kappa minimised
     and eta maximised (``maximise_eta=True``) or minimised (the thesis's wording)."""
-    from .design import dominates
+    from ..design import dominates
 
     F = [((-e if maximise_eta else e), k) for e, k in pairs]
     return [i for i, fi in enumerate(F) if any(dominates(fj, fi) for j, fj in enumerate(F) if j != i)]
