@@ -92,12 +92,18 @@ sphinx:
       vendor/require.js: {}
       vendor/npm/@jupyter-widgets/html-manager/dist/embed-amd.js:
         data-jupyter-widgets-cdn: "./"
-    # plotly: deltalib.plots.show puts text/html (drawn offline) next to plotly's
-    # JSON mimetype (for JupyterLab); the book renders the HTML one.
+    # plotly: deltalib.book.figures.show puts text/html (drawn offline) next to plotly's
+    # JSON mimetype (for JupyterLab); the book renders the HTML one, and myst-nb's notice
+    # that it skips the JSON one is silenced (an output with nothing renderable still
+    # fails the build: book/_ext/deltalib_book.py). "myst.domains" is Jupyter Book's default.
     nb_mime_priority_overrides:
       - ["html", "application/vnd.plotly.v1+json", null]
+    suppress_warnings:
+      - myst.domains
+      - mystnb.unknown_mime_type
     bibtex_reference_style: author_year
     # Markdown outputs (e.g. tables built in a cell) parsed as MyST, which has tables
     nb_render_markdown_format: myst
-    # print a failing cell's traceback in the build log (CI has no reports folder)
+    # a failing cell stops the build at once, its traceback printed in the build log
+    nb_execution_raise_on_error: true
     nb_execution_show_tb: true

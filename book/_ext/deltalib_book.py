@@ -1,31 +1,46 @@
 """Sphinx extension for the deltalib book.
 
-``deltalib.plots.show`` outputs a figure as plotly's JSON mimetype (drawn by JupyterLab)
-next to an HTML snippet (drawn offline in the book). myst-nb renders the HTML one and
-warns that it skips the JSON one; with warnings as errors that would fail the build.
-This drops exactly that message and nothing else: an output with no renderable
-representation at all still fails the build (myst-nb's ``mime_priority`` warning).
+What the configuration cannot say, in four small pieces:
 
-It applies the kernel-reply polling fix of ``zmq_poll.py`` to notebook execution.
-It numbers equations as the thesis does (see ``_thesis_equation_numbers``).
-It lets ``{glue:text}`` format numpy scalars (numpy 2 reprs), and fixes the scripts of each page: drops scripts registered twice, and on pages
-with widgets sets up require.js and MathJax for the vendored widget manager.
+* Equations carry the thesis's numbers (``_thesis_equation_numbers``).
+* Pages with widgets get a script before require.js that sets up require.js and MathJax
+  for the vendored widget manager, added with ``app.add_js_file`` on the page's
+  ``html-page-context`` (Sphinx's documented way to add a script to one page); scripts
+  registered twice on a page are dropped.
+* ``deltalib.book.figures.show`` outputs plotly's JSON mimetype next to an HTML snippet;
+  myst-nb renders the HTML one and would warn that it skips the JSON one, which
+  ``suppress_warnings: mystnb.unknown_mime_type`` (``_config.yml``) silences.  That
+  silences every unknown mime type, so ``_check_outputs`` fails the build instead when a
+  notebook output has *no* representation myst-nb can render (it would vanish from the page).
+* Notebook execution gets the kernel-reply polling fix of ``zmq_poll.py`` (myst-nb
+  executes the notebooks in this process).
 """
 
 from __future__ import annotations
 
-import logging
 import re
+from pathlib import Path
 
-_SKIPPED = "skipping unknown output mime type: application/vnd.plotly.v1+json"
+# Written for Sphinx 7.4 (the equation numbers are set in the math domain's data and in
+# env.toc_fignumbers) and myst-nb 1.4 (its renderable mime types, its jupyter_execute
+# folder and jupyter-cache): another version may change those internals, so say so.
+_WRITTEN_FOR = {"sphinx": (7, 4), "myst_nb": (1, 4)}
 
 
-class _DropPlotlyMimeNotice(logging.Filter):
-    def filter(self, record: logging.LogRecord) -> bool:
-        try:
-            return _SKIPPED not in record.getMessage()
-        except Exception:  # never break logging
-            return True
+def _check_versions(app, config):
+    import myst_nb
+    import sphinx
+    from sphinx.util import logging
+
+    found = {"sphinx": tuple(sphinx.version_info[:2]),
+             "myst_nb": tuple(int(v) for v in myst_nb.__version__.split(".")[:2])}
+    for name, version in found.items():
+        if version != _WRITTEN_FOR[name]:
+            logging.getLogger(__name__).warning(
+                "book/_ext/deltalib_book.py was written for %s %s, found %s: check its "
+                "equation numbering and output check against this version",
+                name, ".".join(map(str, _WRITTEN_FOR[name])), ".".join(map(str, version)),
+                type="deltalib", subtype="version")
 
 
 # --- equation numbers as the thesis numbers them -------------------------------------
@@ -57,7 +72,8 @@ def _display_numbers(equations: dict) -> dict:
 
 def _thesis_equation_numbers(app, env):
     """Give equations the thesis's numbers instead of Sphinx's running ones, both where
-    an equation is displayed and in every {eq} reference to it.
+    an equation is displayed and in every {eq} reference to it (Sphinx has no option
+    for numbers given by label).
 
     Runs on ``env-get-updated`` after Sphinx has assigned figure numbers (with
     ``math_numfig`` the equation numbers are among them); returns no documents to
@@ -84,35 +100,57 @@ def _number_equation_nodes(app, doctree, docname):
             node["number"] = shown[node["label"]]
 
 
-# --- glue of numpy scalars -------------------------------------------------------------
+# --- every notebook output must be renderable ------------------------------------------
 
-# numpy >= 2 writes scalars as ``np.float64(0.5)``; myst-nb's {glue:text}`key:.2f`
-# parses the text/plain repr and fails on it. Unwrap numpy scalar reprs first.
-_NP_SCALAR = re.compile(r"^\s*np\.(?:float|int|uint|complex|longdouble|clongdouble|bool|str)\w*\((.*)\)\s*$", re.S)
-
-
-def _unwrap_numpy_scalar(text: str) -> str:
-    m = _NP_SCALAR.match(text)
-    if m:
-        return m.group(1)
-    return {"np.True_": "True", "np.False_": "False"}.get(text.strip(), text)
+#: What myst-nb 1.4 renders by itself (myst_nb.core.render.NbElementRenderer.render_mime_type).
+_RENDERED = frozenset({
+    "text/plain", "text/html", "text/latex", "text/markdown", "application/javascript",
+    "image/png", "image/jpeg", "image/gif", "image/svg+xml", "application/pdf",
+    "application/vnd.jupyter.widget-view+json",
+})
 
 
-def _patch_glue_formatting() -> None:
-    from myst_nb.core import variables
-    from myst_nb.ext.glue import crossref, roles
+def _executed_notebook(app, docname):
+    """The notebook ``docname`` as myst-nb executed it, or None for other pages."""
+    import nbformat
 
-    original = variables.format_plain_text
-    if getattr(original, "_deltalib", False):
+    path = Path(app.outdir).parent / "jupyter_execute" / (docname + ".ipynb")
+    if not str(app.env.doc2path(docname)).endswith(".ipynb") or not path.exists():
+        return None
+    nb = nbformat.read(path, as_version=4)
+    if not any(c.get("outputs") for c in nb.cells if c.cell_type == "code"):
+        # taken from the execution cache, myst-nb writes it without outputs: read them there
+        # (nb_execution_cache_path, by default .jupyter_cache beside the output folder)
+        from jupyter_cache import get_cache
+
+        cache = app.config.nb_execution_cache_path or Path(app.outdir).parent / ".jupyter_cache"
+        try:
+            _, nb = get_cache(str(cache)).merge_match_into_notebook(nb)
+        except KeyError:
+            pass
+    return nb
+
+
+def _check_outputs(app, doctree):
+    """Warn (an error under -W) for each display output with no renderable mime type."""
+    from sphinx.util import logging
+
+    docname = app.env.docname
+    nb = _executed_notebook(app, docname)
+    if nb is None:
         return
-
-    def format_plain_text(text: str, fmt_spec: str) -> str:
-        return original(_unwrap_numpy_scalar(text), fmt_spec)
-
-    format_plain_text._deltalib = True
-    for module in (variables, roles, crossref):
-        if hasattr(module, "format_plain_text"):
-            module.format_plain_text = format_plain_text
+    for k, cell in enumerate(nb.cells):
+        for output in cell.get("outputs", []):
+            data = output.get("data") or {}
+            if output.get("output_type") not in ("display_data", "execute_result") or not data:
+                continue
+            if output.get("metadata", {}).get("scrapbook", {}).get("mime_prefix"):
+                continue  # glued with display=False: shown only where the text refers to it
+            if not _RENDERED.intersection(data):
+                logging.getLogger(__name__).warning(
+                    "cell %d has an output with no mime type the book can render (%s)",
+                    k, ", ".join(sorted(data)), location=docname, type="deltalib",
+                    subtype="output")
 
 
 # --- per-page script fixes ------------------------------------------------------------
@@ -174,27 +212,26 @@ def _fix_page_scripts(app, pagename, templatename, context, doctree):
         if key not in seen:
             seen.add(key)
             unique.append(js)
-    # 2. the widget prelude, right before require.js, only on pages with widgets
-    for i, js in enumerate(unique):
-        if _js_name(js).endswith("vendor/require.js"):
-            from sphinx.builders.html._assets import _JavaScript
-
-            unique.insert(i, _JavaScript(None, body=_WIDGETS_PRELUDE, priority=getattr(js, "priority", 500)))
-            break
     files[:] = unique
+    # 2. the widget prelude, right before require.js, only on pages with widgets: added to
+    #    this page by app.add_js_file, then moved before require.js with its priority
+    #    (Sphinx sorts the page's scripts by priority after this event, keeping ties in order)
+    at = next((i for i, js in enumerate(files) if _js_name(js).endswith("vendor/require.js")), None)
+    if at is None:
+        return
+    app.add_js_file(None, body=_WIDGETS_PRELUDE, priority=getattr(files[at], "priority", 500))
+    prelude = next(i for i, js in enumerate(files)
+                   if (getattr(js, "attributes", {}) or {}).get("body") == _WIDGETS_PRELUDE)
+    files.insert(at, files.pop(prelude))
 
 
 def setup(app):
-    drop = _DropPlotlyMimeNotice()
-    # Sphinx's own handlers (warning stream, warnings-as-errors) live on the "sphinx"
-    # logger; put the filter first so the message is dropped before it is counted.
-    for handler in logging.getLogger("sphinx").handlers:
-        handler.filters.insert(0, drop)
+    app.connect("config-inited", _check_versions)
     app.connect("html-page-context", _fix_page_scripts, priority=900)
     # after the toctree collector (priority 500) has numbered figures and equations
     app.connect("env-get-updated", _thesis_equation_numbers, priority=900)
     app.connect("doctree-resolved", _number_equation_nodes)
-    _patch_glue_formatting()
+    app.connect("doctree-read", _check_outputs)
     import zmq_poll  # beside this file; see its docstring
 
     zmq_poll.apply()
