@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from deltalib import Geometry, UnreachableError, ik
+from deltalib import Geometry, UnreachableError, casestudy, ik
 from deltalib.book import figures
 from deltalib.book.thesis import h_as_printed
 
@@ -38,7 +38,7 @@ def test_robot_figure_and_path_slider():
 
 def test_workspace_presets_toggle_one_design_at_a_time():
     gs = [CASE, Geometry(a=40, b=80, R=10, r=10)]
-    fig = figures.workspace_presets(gs, ["one", "two"], box=(40, 40, 30), n=11)
+    fig = figures.workspace_presets(gs, ["one", "two"], box=casestudy.BOX, n=11)
     assert len(fig.data) == 4
     vis = [b.args[0]["visible"] for b in fig.layout.updatemenus[0].buttons]
     assert vis == [[True, True, False, False], [False, False, True, True]]
