@@ -200,6 +200,58 @@ def cmd_design(args):
     return out, "\n".join(lines)
 
 
+def cmd_tolerance(args):
+    """Manufacturing tolerances: the four estimators of the worst-case pose error."""
+    from . import tolerance as tl
+
+    for name, v in (("--tol-length", args.tol_length), ("--tol-angle-deg", args.tol_angle_deg),
+                    ("--eps-deg", args.eps_deg)):
+        if v < 0:
+            raise CLIError(f"{name} must be non-negative, got {v:g}")
+    if args.tol_angle_deg >= 90 or args.eps_deg >= 90:
+        raise CLIError("--tol-angle-deg and --eps-deg must be below 90 degrees")
+    if args.samples < 1:
+        raise CLIError(f"--samples must be a positive integer, got {args.samples}")
+    if args.seed < 0:
+        raise CLIError(f"--seed must be a non-negative integer, got {args.seed}")
+    if args.max_boxes < 1:
+        raise CLIError(f"--max-boxes must be a positive integer, got {args.max_boxes}")
+    if args.point is not None and (args.center is not None or args.grid is not None):
+        raise CLIError("--center and --grid go with --box, not with --point")
+    g = geometry_of(args)
+    tol = tl.tolerance_vector(args.tol_length, math.radians(args.tol_angle_deg), math.radians(args.eps_deg))
+    grid = tuple(args.grid) if args.grid is not None else tl.DEFAULT_GRID
+    res = tl.workspace_estimates(g, tol, point=args.point, box=args.box, center=args.center, grid=grid,
+                                 samples=args.samples, seed=args.seed, distribution=args.distribution,
+                                 max_boxes=args.max_boxes)
+    mc, cert = res["monte_carlo"], res["certified"]
+    out = {"linear": res["linear"].as_dict(), "worst_case": res["worst_case"].as_dict(),
+           "monte_carlo": {**mc.estimate.as_dict(), "samples": mc.samples,
+                           "quantiles": {str(p): q.as_dict() for p, q in mc.quantiles.items()}},
+           "certified": {**cert.upper.as_dict(), "lower": cert.lower.as_dict(),
+                         "converged": cert.converged, "n_boxes": cert.n_boxes}}
+    where = (f"point {', '.join(_fmt(v) for v in args.point)}" if args.point is not None else
+             f"box {', '.join(_fmt(v) for v in args.box)} ({'x'.join(str(k) for k in grid)} grid)")
+    lines = [f"largest errors over the tolerance box at the {where}:",
+             f"{'estimator':<22} {'dx':>11} {'dy':>11} {'dz':>11} {'overall':>11}"]
+    rows = [("linear (first order)", out["linear"]), ("worst case", out["worst_case"]),
+            (f"Monte Carlo max ({mc.samples})", out["monte_carlo"])]
+    rows += [(f"Monte Carlo q{p}", out["monte_carlo"]["quantiles"][p]) for p in out["monte_carlo"]["quantiles"]]
+    rows.append(("certified bound", out["certified"]))
+    for label, d in rows:
+        lines.append(f"{label:<22} " + " ".join(f"{d[k]:11.6g}" for k in ("dx", "dy", "dz", "overall")))
+    if args.box is not None and not cert.converged:
+        lines.append(f"(certified: the bound over the whole box after {cert.n_boxes} sub-boxes; "
+                     "raise --max-boxes to tighten it)")
+    if args.accuracy is not None:
+        allow = tl.allowable_length(g, args.accuracy, points=args.point, box=args.box, center=args.center,
+                                    grid=grid, tol_angle_rad=math.radians(args.tol_angle_deg),
+                                    eps_rad=math.radians(args.eps_deg))
+        out["allowable"] = {"tol_length": allow.tol_length, "axis": allow.axis}
+        lines.append(f"allowable length tolerance T_d = {_fmt(allow.tol_length)} (set by the {allow.axis} axis)")
+    return out, "\n".join(lines)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="deltalib", description="Accuracy-based design of 3-RSS Delta robots "
                      "(after Ghazi 2018). Angles in degrees, lengths in the geometry's unit.")
@@ -244,6 +296,27 @@ def build_parser() -> argparse.ArgumentParser:
                 "on every Pareto member); default: the thesis's case study")
     p.add_argument("--config", metavar="FILE", help="TOML settings (see examples/case_study.toml)")
     p.add_argument("--seed", type=int, help="random seed of the GA (overrides the config)")
+    p = command("tolerance", cmd_tolerance, "manufacturing tolerances: largest pose errors of a robot "
+                "built within +/- T on its links and +/- A on its joint placements (first order, "
+                "worst case, Monte Carlo, certified bound)")
+    add_geometry(p)
+    where = p.add_mutually_exclusive_group(required=True)
+    where.add_argument("--point", type=triple, metavar="X,Y,Z")
+    where.add_argument("--box", type=positive_triple, metavar="LX,LY,LZ", help="edge lengths of W_P")
+    p.add_argument("--center", type=triple, metavar="X,Y,Z", help="box centre (default: home position)")
+    p.add_argument("--grid", type=int_triple, metavar="NX,NY,NZ", help="grid points of the box (default 11,11,9)")
+    p.add_argument("--tol-length", type=number, required=True, metavar="T", help="tolerance of the 12 lengths")
+    p.add_argument("--tol-angle-deg", type=number, default=0.0, metavar="A",
+                   help="tolerance of the base-joint placement angles, degrees (default 0)")
+    p.add_argument("--eps-deg", type=number, default=0.0, metavar="E", help="actuator error, degrees (default 0)")
+    p.add_argument("--samples", type=int, default=1000, metavar="N", help="Monte Carlo samples (default 1000)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="Monte Carlo seed (default 0)")
+    p.add_argument("--distribution", choices=("uniform", "normal"), default="uniform",
+                   help="of the deviations: uniform, or normal with sigma = tolerance / 3 truncated")
+    p.add_argument("--accuracy", type=positive_triple, metavar="DX,DY,DZ",
+                   help="targets: also print the allowable length tolerance T_d")
+    p.add_argument("--max-boxes", type=int, default=200, metavar="N",
+                   help="sub-boxes of the certified bound over a box (default 200)")
     for register in _EXTRA_COMMANDS:
         register(command)
     return parser

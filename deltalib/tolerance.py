@@ -70,6 +70,7 @@ from .workspace import box_corners, box_grid
 __all__ = [
     "PARAMETERS",
     "N_PARAMETERS",
+    "DEFAULT_GRID",
     "QUANTILES",
     "Estimate",
     "WorstCase",
@@ -97,6 +98,8 @@ N_PARAMETERS = len(PARAMETERS)
 #: Leg (0, 1, 2) and kind (0 a, 1 b, 2 R, 3 r, 4 phi, 5 theta) of each deviation.
 LEG = np.tile(np.arange(3), 6)
 KIND = np.repeat(np.arange(6), 3)
+#: Default grid of W_P for the tolerance estimators (the thesis's 80 x 80 x 40 is an option).
+DEFAULT_GRID = (11, 11, 9)
 #: Quantiles the Monte Carlo estimator reports.
 QUANTILES = (0.5, 0.9, 0.99)
 #: Sign patterns of the three legs' effective length changes.
@@ -711,7 +714,8 @@ def _sub_box_bound(c, fns, lo, hi, t, d_guess, mode="default"):
     holds at s = 1 (continuity); a finite enclosure of Jp^-1 excludes det Jp = 0.  For the
     overall error, e = mid(Jinv) L + (Jinv - mid) l integrated, L in [-sigma, sigma]: |e| <=
     max over the 8 sign vertices of |mid(Jinv) (s sigma)| + |rad(Jinv) sigma|.
-    Returns (bound (4,) or None, margin, status)."""
+    Returns (bound (4,) or None, margin, status), status "ok", "outside", "boundary" (not
+    proved inside W), "singular" (no finite enclosure) or "loose" (U < d never holds)."""
     fik, fS = fns
     box = c.IntervalVector([[float(a), float(b)] for a, b in zip(lo, hi)])
     pose = fik.eval(box)
@@ -724,13 +728,14 @@ def _sub_box_bound(c, fns, lo, hi, t, d_guess, mode="default"):
     th_ub = np.array(pose.ub())[3:] + t[15:]
     dev = [[-float(v), float(v)] for v in t[:15]]
     d = np.array(d_guess, float)
-    best = None
+    best, unbounded = None, False
     for _ in range(8):
         X = c.IntervalVector([[float(a - m), float(b + m)] for a, b, m in zip(lo, hi, d)]
                              + [[float(a), float(b)] for a, b in zip(th_lb, th_ub)] + dev)
         em = c.EvalMode.NATURAL if mode == "natural" else c.EvalMode.DEFAULT
         outs = [f.eval(em, X) for f in fS]
         if any(o.is_unbounded() for o in outs):
+            unbounded = True
             break
         lb = np.concatenate([np.array(o.lb()) for o in outs])
         ub = np.concatenate([np.array(o.ub()) for o in outs])
@@ -754,7 +759,7 @@ def _sub_box_bound(c, fns, lo, hi, t, d_guess, mode="default"):
         else:
             d = 1.5 * U + 1e-12
     if best is None:
-        return None, np.array(d_guess, float), "singular"
+        return None, np.array(d_guess, float), "singular" if unbounded else "loose"
     return best[0], best[1], "ok"
 
 
@@ -828,8 +833,13 @@ def certified(geometry: Geometry, tol, *, point=None, box=None, center=None, rto
                 if status == "boundary":
                     raise UnreachableError(f"the region near {((blo + bhi) / 2).tolist()} touches the boundary "
                                            f"of the workspace of {geometry} (or z <= 0): no bound can be proved")
+                if status == "loose":
+                    raise DeltaError(f"the certified bound does not close near {((blo + bhi) / 2).tolist()} "
+                                     f"for {geometry}: the tolerances are too large for its mean-value form "
+                                     "(the motion they allow leaves every enclosure tried)")
                 raise SingularityError(f"no finite enclosure of Jp^-1 near {((blo + bhi) / 2).tolist()} for "
-                                       f"{geometry} with these tolerances (a type II singularity nearby)")
+                                       f"{geometry} with these tolerances (a type II singularity nearby, or tolerances "
+                                       "too large for the enclosure)")
             U = np.full(4, np.inf)
         else:
             pending.append((blo + bhi) / 2)
@@ -860,7 +870,8 @@ def certified(geometry: Geometry, tol, *, point=None, box=None, center=None, rto
     upper = np.max([leaf[2] for leaf in leaves], axis=0)
     if not np.all(np.isfinite(upper)):
         raise SingularityError(f"no finite bound for {geometry} with these tolerances within "
-                               f"{max_boxes} sub-boxes")
+                               f"{max_boxes} sub-boxes (the enclosure of Jp^-1 over the largest ones is "
+                               "unbounded): allow more sub-boxes")
     return Certificate(Estimate(*upper), Estimate(*L), n_boxes, converged, time.perf_counter() - start)
 
 
@@ -873,7 +884,7 @@ def _prescribed_points(geometry, box, center, grid):
 
 
 def workspace_estimates(geometry: Geometry, tol, *, point=None, box=None, center=None,
-                        grid=(11, 11, 9), samples: int = 1000, seed=0, distribution: str = "uniform",
+                        grid=DEFAULT_GRID, samples: int = 1000, seed=0, distribution: str = "uniform",
                         certify: bool = True, rtol: float = 0.05, max_boxes: int = 200) -> dict:
     """All four estimators at one point or over the grid of a box W_P (the largest value
     over the grid points; for Monte Carlo quantiles, the largest per-point quantile).
@@ -909,9 +920,9 @@ def workspace_estimates(geometry: Geometry, tol, *, point=None, box=None, center
 _AXES = ("x", "y", "z")
 
 
-def allowable_length(geometry: Geometry, targets, *, box=casestudy.BOX, center=None, grid=(11, 11, 9),
-                     tol_angle_rad: float = 0.0, eps_rad: float = 0.0, refine: bool = True,
-                     rtol: float = 1e-6) -> Allowable:
+def allowable_length(geometry: Geometry, targets, *, points=None, box=casestudy.BOX, center=None,
+                     grid=DEFAULT_GRID, tol_angle_rad: float = 0.0, eps_rad: float = 0.0,
+                     refine: bool = True, rtol: float = 1e-6) -> Allowable:
     """Level 2 of manufacturing: the largest uniform length tolerance T_d for which the
     worst-case errors (:func:`worst_case`) over the grid of W_P meet the per-axis
     ``targets``, with the angle tolerance and the actuator error fixed.
@@ -919,13 +930,17 @@ def allowable_length(geometry: Geometry, targets, *, box=casestudy.BOX, center=N
     As the thesis's Level 2, Brent's method finds for each axis the T at which its
     largest error over the grid equals its target (the errors grow with T: the tolerance
     boxes are nested); T_d is the smallest of these roots, stepped down if needed so that
-    the targets hold at T_d itself.  Raises :class:`DeltaError` when a target is missed
+    the targets hold at T_d itself.  ``points`` (..., 3), when given, replaces the grid of
+    ``box``.  Raises :class:`DeltaError` when a target is missed
     already at T = 0 (the angle and actuator budgets alone exceed it).
     """
     tg = np.asarray(targets, float)
     if tg.shape != (3,) or not np.all(np.isfinite(tg)) or np.any(tg <= 0):
         raise InputError(f"accuracy targets must be three positive numbers dx, dy, dz; got {np.asarray(targets).tolist()}")
-    P = _prescribed_points(geometry, box, center, grid)
+    if points is not None:
+        P = as_points(points).reshape(-1, 3)
+    else:
+        P = _prescribed_points(geometry, box, center, grid)
     tolerance_vector(0.0, tol_angle_rad, eps_rad)  # validates
     limit = 0.5 * min(geometry.a, geometry.b, geometry.R, geometry.r)
     cache: dict[float, np.ndarray] = {}
@@ -966,7 +981,7 @@ def allowable_length(geometry: Geometry, targets, *, box=casestudy.BOX, center=N
 
 
 def tradeoff(geometry: Geometry, targets, eps_rad_values, *, box=casestudy.BOX, center=None,
-             grid=(11, 11, 9), tol_angle_rad: float = 0.0, refine: bool = True) -> np.ndarray:
+             grid=DEFAULT_GRID, tol_angle_rad: float = 0.0, refine: bool = True) -> np.ndarray:
     """T_d (:func:`allowable_length`) for each actuator error in ``eps_rad_values``:
     the trade-off between the two error budgets, shape (n,), NaN where eps alone already
     misses a target (no length tolerance is allowable)."""

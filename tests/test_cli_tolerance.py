@@ -1,0 +1,104 @@
+"""``deltalib tolerance``, run as a user runs it: ``python -m deltalib tolerance ...`` in a
+subprocess.  The JSON is checked for its keys, for finite numbers (no NaN), for the order
+the estimators must keep, and against the library called directly."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from deltalib import casestudy
+from deltalib import tolerance as tl
+from deltalib.geometry import Geometry
+
+G_STAR = Geometry(**dict(zip(("a", "b", "R", "r"), casestudy.SELECTED)))
+GEOM = ["--a", "39.9863", "--b", "79.9235", "--R", "10.0166", "--r", "9.9834"]
+KEYS = {"dx", "dy", "dz", "overall"}
+
+
+def run(*args):
+    return subprocess.run([sys.executable, "-m", "deltalib", "tolerance", *GEOM, *args],
+                          capture_output=True, text=True, timeout=300)
+
+
+def parse(stdout):
+    def no_nan(token):
+        raise AssertionError(f"non-finite number {token} in the JSON")
+
+    return json.loads(stdout, parse_constant=no_nan)
+
+
+def check_order(out):
+    for k in KEYS:
+        assert out["monte_carlo"][k] <= out["worst_case"][k] <= out["certified"][k]
+        q = [out["monte_carlo"]["quantiles"][p][k] for p in ("0.5", "0.9", "0.99")]
+        assert q == sorted(q) and q[-1] <= out["monte_carlo"][k]
+
+
+def test_point_json_matches_the_library():
+    res = run("--point", "5,-5,75", "--tol-length", "0.01", "--tol-angle-deg", "0.01", "--eps-deg", "0.02",
+              "--samples", "500", "--seed", "3", "--json")
+    assert res.returncode == 0, res.stderr
+    out = parse(res.stdout)
+    assert set(out) == {"linear", "worst_case", "monte_carlo", "certified"}
+    for key in ("linear", "worst_case"):
+        assert set(out[key]) == KEYS
+    assert set(out["monte_carlo"]) == KEYS | {"samples", "quantiles"}
+    assert set(out["monte_carlo"]["quantiles"]) == {"0.5", "0.9", "0.99"}
+    assert KEYS <= set(out["certified"])
+    assert out["monte_carlo"]["samples"] == 500
+    check_order(out)
+    tol = tl.tolerance_vector(0.01, math.radians(0.01), math.radians(0.02))
+    P = [5.0, -5.0, 75.0]
+    ref = tl.worst_case(G_STAR, P, tol).estimate.as_dict()
+    assert out["worst_case"] == pytest.approx(ref, rel=1e-12)
+    lin = tl.linear(G_STAR, P, tol).as_dict()
+    assert out["linear"] == pytest.approx(lin, rel=1e-12)
+    mc = tl.monte_carlo(G_STAR, P, tol, samples=500, seed=3)
+    assert out["monte_carlo"]["quantiles"]["0.9"] == pytest.approx(mc.quantiles[0.9].as_dict(), rel=1e-12)
+
+
+def test_case_study_box_with_allowable_tolerance():
+    res = run("--box", "40,40,30", "--grid", "3,3,3", "--tol-length", "0.01", "--samples", "200",
+              "--accuracy", "0.175,0.175,0.2", "--max-boxes", "60", "--json")
+    assert res.returncode == 0, res.stderr
+    out = parse(res.stdout)
+    check_order(out)
+    T_d = out["allowable"]["tol_length"]
+    pts = tl._prescribed_points(G_STAR, casestudy.BOX, None, (3, 3, 3))
+    at = tl.worst_case(G_STAR, pts, tl.tolerance_vector(T_d)).estimate.array().max(axis=0)[:3]
+    above = tl.worst_case(G_STAR, pts, tl.tolerance_vector(1.01 * T_d)).estimate.array().max(axis=0)[:3]
+    assert np.all(at <= casestudy.TARGETS) and np.any(above > casestudy.TARGETS)
+
+
+def test_text_output_and_normal_distribution():
+    res = run("--point", "0,0,75", "--tol-length", "0.02", "--distribution", "normal", "--samples", "300")
+    assert res.returncode == 0, res.stderr
+    assert "worst case" in res.stdout and "certified bound" in res.stdout and "nan" not in res.stdout.lower()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--point", "0,0,75"], "--tol-length"),
+    (["--tol-length", "0.01"], "--point"),
+    (["--point", "0,0,75", "--box", "40,40,30", "--tol-length", "0.01"], "not allowed with"),
+    (["--point", "0,0,75", "--tol-length", "-0.01"], "--tol-length must be non-negative"),
+    (["--point", "0,0,75", "--tol-length", "nan"], "finite"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--samples", "0"], "--samples must be a positive"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--distribution", "cauchy"], "invalid choice"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--grid", "3,3,3"], "go with --box"),
+    (["--point", "0,0,500", "--tol-length", "0.01"], "outside the workspace"),
+    (["--point", "0,0,75", "--tol-length", "50"], "not smaller than its nominal length"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--eps-deg", "1", "--accuracy", "0.175,0.175,0.2"],
+     "missed even with exact links"),
+])
+def test_bad_input_one_line_exit_2(args, message):
+    res = run(*args, "--json")
+    assert res.returncode == 2
+    assert res.stdout == ""
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], res.stderr
