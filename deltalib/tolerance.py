@@ -79,6 +79,7 @@ __all__ = [
     "Allowable",
     "tolerance_vector",
     "built_fk",
+    "built_joints",
     "pose_error",
     "sensitivity",
     "leg_factors",
@@ -108,6 +109,7 @@ _Z = np.array([0.0, 0.0, 1.0])
 #: Unit vectors perpendicular to E in the base plane (d e_i / d phi_i).
 _EP = np.stack([-E[:, 1], E[:, 0], np.zeros(3)], axis=1)
 _DISTRIBUTIONS = ("uniform", "normal")
+_BACKENDS = ("auto", "numpy", "numba")
 _METHODS = ("vertex", "enumerate", "optimize")
 
 
@@ -236,6 +238,22 @@ def _check_deviation(deviation) -> np.ndarray:
 
 def _nominal(geometry: Geometry) -> np.ndarray:
     return np.array([geometry.a, geometry.b, geometry.R, geometry.r])
+
+
+def _backend(backend: str) -> str:
+    """``"numpy"`` or ``"numba"`` for ``backend`` in auto / numpy / numba (auto: numba when
+    installed).  The compiled kernels are :mod:`deltalib.tolerance_kernels`."""
+    if backend not in _BACKENDS:
+        raise DeltaError(f"backend={backend!r}: choose one of {', '.join(map(repr, _BACKENDS))}")
+    if backend == "numpy":
+        return "numpy"
+    try:
+        from . import tolerance_kernels  # noqa: F401
+    except ImportError:
+        if backend == "numba":
+            raise DeltaError("backend='numba' needs the numba package, which is not installed") from None
+        return "numpy"
+    return "numba"
 
 
 # --------------------------------------------------------------------------- raw arithmetic
@@ -377,6 +395,25 @@ def built_fk(geometry: Geometry, theta, deviation, *, reference=None, invalid: s
     return np.where(ok[..., None], P, np.nan), ok
 
 
+def built_joints(geometry: Geometry, point, deviation) -> dict:
+    """Joint positions of the built robot commanded to ``point`` (one point (3,), one
+    deviation (18,)), for drawing: ``A``, ``B``, ``C`` (3 legs, 3) and ``P`` (3,), where it
+    actually goes (FK_built of the nominal IK).  Length unit."""
+    P0 = as_points(point, "point")
+    q = _check_deviation(deviation)
+    if P0.shape != (3,) or q.shape != (N_PARAMETERS,):
+        raise InputError(f"built_joints takes one point and one deviation vector; got shapes {P0.shape}, {q.shape}")
+    theta = _nominal_angles(geometry, P0)
+    P = P0 + _error_raw(geometry, P0, theta, q)
+    a, b, R, r, dphi, dth = _built_legs(_nominal(geometry), q)
+    th = theta + dth
+    e = np.cos(dphi)[:, None] * E + np.sin(dphi)[:, None] * _EP
+    A = R[:, None] * e
+    B = A + a[:, None] * (np.cos(th)[:, None] * e + np.sin(th)[:, None] * _Z)
+    C = P + r[:, None] * E
+    return {"A": A, "B": B, "C": C, "P": P}
+
+
 def pose_error(geometry: Geometry, points, deviation, *, invalid: str = "raise"):
     """Pose error e = FK_built(IK_nominal(P) + dtheta) - P, shape (..., 3), length unit.
 
@@ -477,8 +514,16 @@ def _vertex_candidates(k, tol):
     return LEG_SIGNS[:, LEG] * (sk * tol)[..., None, :]
 
 
-def _eval_objectives(geometry, P, theta, q):
-    """Objectives (..., K, 4) at deviations q (..., K, 18) for points P (..., 3)."""
+def _eval_objectives(geometry, P, theta, q, backend="numpy"):
+    """Objectives (n, K, 4) at deviations q (n, K, 18) or (K, 18) for points P (n, 3)."""
+    if backend == "numba":
+        from .tolerance_kernels import errors
+
+        Q = np.ascontiguousarray(q if q.ndim == 3 else q[None], dtype=float)
+        e, ok = errors(_nominal(geometry), np.ascontiguousarray(P, float), np.ascontiguousarray(theta, float), Q)
+        if not ok.all():
+            _raise_assembly(ok, P[:, None, :], q, geometry)
+        return _objectives(e)
     e = _error_raw(geometry, P[..., None, :], theta[..., None, :], q)
     return _objectives(e)
 
@@ -489,7 +534,8 @@ def _chunks(n, per_point, budget=2_000_000):
         yield slice(s, min(n, s + step))
 
 
-def worst_case(geometry: Geometry, points, tol, *, method: str = "vertex", refine: bool = True) -> WorstCase:
+def worst_case(geometry: Geometry, points, tol, *, method: str = "vertex", refine: bool = True,
+               backend: str = "auto") -> WorstCase:
     """Largest errors over the whole tolerance box |q_j| <= tol_j (nonlinear model).
 
     ``method``:
@@ -506,8 +552,13 @@ def worst_case(geometry: Geometry, points, tol, *, method: str = "vertex", refin
       the analytic gradient) over the continuous box for each objective; never below
       ``"vertex"``.
 
+    ``backend``: ``"numpy"`` (the reference), ``"numba"`` (the error evaluations in the
+    compiled kernels of :mod:`deltalib.tolerance_kernels`), ``"auto"`` (numba when
+    installed); same results to rounding.
+
     Returns a :class:`WorstCase` (maxima (...,) and the maximising deviations (..., 4, 18)).
     """
+    bk = _backend(backend)
     if method not in _METHODS:
         raise DeltaError(f"method={method!r}: choose one of {', '.join(map(repr, _METHODS))}")
     t = _check_tol(geometry, tol)
@@ -525,13 +576,13 @@ def worst_case(geometry: Geometry, points, tol, *, method: str = "vertex", refin
         verts = np.zeros((2**m, N_PARAMETERS))
         verts[:, active] = np.array(list(product((1.0, -1.0), repeat=m))) * t[active]
         for sl in _chunks(len(P), 2**m):
-            vals = _eval_objectives(geometry, P[sl], theta[sl], verts)  # (n, V, 4)
+            vals = _eval_objectives(geometry, P[sl], theta[sl], verts, bk)  # (n, V, 4)
             i = vals.argmax(axis=1)
             best[sl] = np.take_along_axis(vals, i[:, None, :], axis=1)[:, 0]
             arg[sl] = verts[i]
     else:
         for sl in _chunks(len(P), 8 + 8 * len(active)):
-            b_, a_ = _vertex_search(geometry, P[sl], theta[sl], t, active, refine)
+            b_, a_ = _vertex_search(geometry, P[sl], theta[sl], t, active, refine, bk)
             best[sl], arg[sl] = b_, a_
         if method == "optimize":
             for n_ in range(len(P)):
@@ -543,11 +594,11 @@ def worst_case(geometry: Geometry, points, tol, *, method: str = "vertex", refin
     return WorstCase(est, arg.reshape(shape + (4, N_PARAMETERS)))
 
 
-def _vertex_search(geometry, P, theta, t, active, refine):
+def _vertex_search(geometry, P, theta, t, active, refine, bk="numpy"):
     Jinv, k, det = _leg_sensitivity(_nominal(geometry), P, theta, np.zeros((len(P), N_PARAMETERS)))
     _check_regular(geometry, det, P)
     cand = _vertex_candidates(k, t)  # (n, 8, 18)
-    vals = _eval_objectives(geometry, P, theta, cand)  # (n, 8, 4)
+    vals = _eval_objectives(geometry, P, theta, cand, bk)  # (n, 8, 4)
     i = vals.argmax(axis=1)  # (n, 4)
     best = np.take_along_axis(vals, i[:, None, :], axis=1)[:, 0]
     arg = np.take_along_axis(cand, i[:, :, None], axis=1)  # (n, 4, 18)
@@ -567,7 +618,7 @@ def _vertex_search(geometry, P, theta, t, active, refine):
             todo = rows.copy()
             for _ in range(len(active)):
                 trial = cur[todo, None, :] * flip  # (n', m, 18)
-                v = _eval_objectives(geometry, P[todo], theta[todo], trial)[..., o]  # (n', m)
+                v = _eval_objectives(geometry, P[todo], theta[todo], trial, bk)[..., o]  # (n', m)
                 j = v.argmax(axis=1)
                 gain = v[np.arange(len(todo)), j]
                 up = gain > val[todo] * (1.0 + 1e-13) + 1e-300
@@ -632,12 +683,14 @@ def sample_deviations(tol, samples: int, *, seed=0, distribution: str = "uniform
 
 
 def monte_carlo(geometry: Geometry, points, tol, *, samples: int = 1000, seed=0,
-                distribution: str = "uniform") -> MonteCarlo:
+                distribution: str = "uniform", backend: str = "auto") -> MonteCarlo:
     """Monte Carlo estimate: the errors of ``samples`` built robots drawn within the
     tolerance box (:func:`sample_deviations`, the same draws at every point), per point:
     the largest sampled |e_x|, |e_y|, |e_z|, |e| and their quantiles :data:`QUANTILES`.
     The maximum is a lower bound of the worst case; the quantiles say how likely large
-    errors are."""
+    errors are.  ``backend`` as in :func:`worst_case`; the compiled path reduces in the
+    kernel (no n x N array of errors)."""
+    bk = _backend(backend)
     t = _check_tol(geometry, tol)
     q = sample_deviations(t, samples, seed=seed, distribution=distribution)
     P0 = as_points(points)
@@ -646,10 +699,19 @@ def monte_carlo(geometry: Geometry, points, tol, *, samples: int = 1000, seed=0,
     theta = _nominal_angles(geometry, P)
     mx = np.zeros((len(P), 4))
     qs = np.zeros((len(QUANTILES), len(P), 4))
-    for sl in _chunks(len(P), len(q)):
-        vals = _eval_objectives(geometry, P[sl], theta[sl], q)  # (n, N, 4)
-        mx[sl] = vals.max(axis=1)
-        qs[:, sl] = np.quantile(vals, QUANTILES, axis=1)
+    if bk == "numba":
+        from .tolerance_kernels import mc_reduce
+
+        mx, qs, ok = mc_reduce(_nominal(geometry), np.ascontiguousarray(P), np.ascontiguousarray(theta, float),
+                               np.ascontiguousarray(q), np.array(QUANTILES))
+        if not ok.all():
+            i = int(np.argmin(ok))
+            _error_raw(geometry, P[i:i + 1, None, :], theta[i:i + 1, None, :], q)  # raises by name
+    else:
+        for sl in _chunks(len(P), len(q)):
+            vals = _eval_objectives(geometry, P[sl], theta[sl], q)  # (n, N, 4)
+            mx[sl] = vals.max(axis=1)
+            qs[:, sl] = np.quantile(vals, QUANTILES, axis=1)
     est = Estimate(*(mx[:, o].reshape(shape) for o in range(4)))
     quant = {p: Estimate(*(qs[i, :, o].reshape(shape) for o in range(4))) for i, p in enumerate(QUANTILES)}
     return MonteCarlo(est, quant, len(q))
@@ -885,7 +947,8 @@ def _prescribed_points(geometry, box, center, grid):
 
 def workspace_estimates(geometry: Geometry, tol, *, point=None, box=None, center=None,
                         grid=DEFAULT_GRID, samples: int = 1000, seed=0, distribution: str = "uniform",
-                        certify: bool = True, rtol: float = 0.05, max_boxes: int = 200) -> dict:
+                        certify: bool = True, rtol: float = 0.05, max_boxes: int = 200,
+                        backend: str = "auto") -> dict:
     """All four estimators at one point or over the grid of a box W_P (the largest value
     over the grid points; for Monte Carlo quantiles, the largest per-point quantile).
 
@@ -907,8 +970,9 @@ def workspace_estimates(geometry: Geometry, tol, *, point=None, box=None, center
     def red(est):
         return Estimate(*(float(np.max(v)) for v in est))
 
-    out = {"linear": red(linear(geometry, P, t)), "worst_case": red(worst_case(geometry, P, t).estimate)}
-    mc = monte_carlo(geometry, P, t, samples=samples, seed=seed, distribution=distribution)
+    out = {"linear": red(linear(geometry, P, t)),
+           "worst_case": red(worst_case(geometry, P, t, backend=backend).estimate)}
+    mc = monte_carlo(geometry, P, t, samples=samples, seed=seed, distribution=distribution, backend=backend)
     out["monte_carlo"] = MonteCarlo(red(mc.estimate), {p: red(v) for p, v in mc.quantiles.items()}, mc.samples)
     out["certified"] = None
     if certify:
@@ -922,7 +986,7 @@ _AXES = ("x", "y", "z")
 
 def allowable_length(geometry: Geometry, targets, *, points=None, box=casestudy.BOX, center=None,
                      grid=DEFAULT_GRID, tol_angle_rad: float = 0.0, eps_rad: float = 0.0,
-                     refine: bool = True, rtol: float = 1e-6) -> Allowable:
+                     refine: bool = True, rtol: float = 1e-6, backend: str = "auto") -> Allowable:
     """Level 2 of manufacturing: the largest uniform length tolerance T_d for which the
     worst-case errors (:func:`worst_case`) over the grid of W_P meet the per-axis
     ``targets``, with the angle tolerance and the actuator error fixed.
@@ -948,7 +1012,7 @@ def allowable_length(geometry: Geometry, targets, *, points=None, box=casestudy.
     def err(T):
         if T not in cache:
             t = tolerance_vector(T, tol_angle_rad, eps_rad)
-            cache[T] = worst_case(geometry, P, t, refine=refine).estimate.array().max(axis=0)[:3]
+            cache[T] = worst_case(geometry, P, t, refine=refine, backend=backend).estimate.array().max(axis=0)[:3]
         return cache[T]
 
     f0 = err(0.0) - tg
@@ -981,7 +1045,8 @@ def allowable_length(geometry: Geometry, targets, *, points=None, box=casestudy.
 
 
 def tradeoff(geometry: Geometry, targets, eps_rad_values, *, box=casestudy.BOX, center=None,
-             grid=DEFAULT_GRID, tol_angle_rad: float = 0.0, refine: bool = True) -> np.ndarray:
+             grid=DEFAULT_GRID, tol_angle_rad: float = 0.0, refine: bool = True,
+             backend: str = "auto") -> np.ndarray:
     """T_d (:func:`allowable_length`) for each actuator error in ``eps_rad_values``:
     the trade-off between the two error budgets, shape (n,), NaN where eps alone already
     misses a target (no length tolerance is allowable)."""
@@ -989,7 +1054,8 @@ def tradeoff(geometry: Geometry, targets, eps_rad_values, *, box=casestudy.BOX, 
     for eps in np.atleast_1d(np.asarray(eps_rad_values, float)):
         try:
             out.append(allowable_length(geometry, targets, box=box, center=center, grid=grid,
-                                        tol_angle_rad=tol_angle_rad, eps_rad=float(eps), refine=refine).tol_length)
+                                        tol_angle_rad=tol_angle_rad, eps_rad=float(eps), refine=refine,
+                                        backend=backend).tol_length)
         except DeltaError as exc:
             if "missed even with exact links" not in str(exc):
                 raise

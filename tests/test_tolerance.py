@@ -273,3 +273,57 @@ def test_other_bad_input():
         tl.pose_error(G_STAR, G_STAR.home, q)
     with pytest.raises(DeltaError, match="missed even with exact links"):
         tl.allowable_length(G_STAR, casestudy.TARGETS, grid=(2, 2, 2), eps_rad=math.radians(0.5))
+
+
+def test_built_joints_close_every_leg():
+    rng = np.random.default_rng(5)
+    q = np.concatenate([rng.uniform(-1, 1, 12), rng.uniform(-0.05, 0.05, 6)])
+    j = tl.built_joints(G_STAR, G_STAR.home + [3.0, -4.0, 5.0], q)
+    np.testing.assert_allclose(np.linalg.norm(j["C"] - j["B"], axis=1), G_STAR.b + q[3:6], rtol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(j["B"] - j["A"], axis=1), G_STAR.a + q[0:3], rtol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(j["A"], axis=1), G_STAR.R + q[6:9], rtol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(j["C"] - j["P"], axis=1), G_STAR.r + q[9:12], rtol=1e-12)
+
+
+
+def test_kernel_errors_equal_the_numpy_path():
+    pytest.importorskip("numba")  # the compiled path is optional
+    from deltalib import tolerance_kernels as tk
+
+    rng = np.random.default_rng(6)
+    for _ in range(3):
+        g = random_geometry(rng)
+        P = np.array([random_point(g, rng) for _ in range(7)])
+        theta = ik(g, P)
+        q = np.concatenate([rng.uniform(-0.3, 0.3, (5, 12)), rng.uniform(-0.01, 0.01, (5, 6))], axis=1)
+        e, ok = tk.errors(tl._nominal(g), P, theta, q[None])
+        ref = tl.pose_error(g, P[:, None, :], q[None, :, :])
+        assert ok.all()
+        np.testing.assert_allclose(e, ref, rtol=0, atol=1e-9)
+    bad = np.zeros((1, 1, 18))
+    bad[0, 0, 3] = -79.0
+    e, ok = tk.errors(tl._nominal(G_STAR), G_STAR.home[None], ik(G_STAR, G_STAR.home)[None], bad)
+    assert not ok.any() and np.isnan(e).all()
+
+
+def test_both_backends_agree():
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(7)
+    g = random_geometry(rng)
+    P = np.array([random_point(g, rng, spread=0.15) for _ in range(40)])
+    tol = tl.tolerance_vector(0.02, math.radians(0.02), math.radians(0.03))
+    for method in ("vertex", "enumerate"):
+        a = tl.worst_case(g, P[:4] if method == "enumerate" else P, tol, method=method, backend="numpy")
+        b = tl.worst_case(g, P[:4] if method == "enumerate" else P, tol, method=method, backend="numba")
+        np.testing.assert_allclose(a.estimate.array(), b.estimate.array(), rtol=0, atol=1e-9)
+    for dist in ("uniform", "normal"):
+        a = tl.monte_carlo(g, P, tol, samples=777, seed=5, distribution=dist, backend="numpy")
+        b = tl.monte_carlo(g, P, tol, samples=777, seed=5, distribution=dist, backend="numba")
+        np.testing.assert_allclose(a.estimate.array(), b.estimate.array(), rtol=0, atol=1e-9)
+        for p in tl.QUANTILES:
+            np.testing.assert_allclose(a.quantiles[p].array(), b.quantiles[p].array(), rtol=0, atol=1e-9)
+    with pytest.raises(AssemblyError):
+        tl.monte_carlo(G_STAR, G_STAR.home, np.r_[np.zeros(3), np.full(3, 79.0), np.zeros(12)],
+                       samples=50, backend="numba")
+    with pytest.raises(DeltaError, match="backend"):
+        tl.worst_case(G_STAR, G_STAR.home, tl.tolerance_vector(0.01), backend="gpu")
