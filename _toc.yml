@@ -11,4 +11,5 @@ chapters:
   - file: notebooks/05_level2
   - file: notebooks/06_case_study
   - file: notebooks/07_interval_validation
+  - file: notebooks/08_tolerances
   - file: book/references

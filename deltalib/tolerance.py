@@ -71,6 +71,7 @@ __all__ = [
     "PARAMETERS",
     "N_PARAMETERS",
     "DEFAULT_GRID",
+    "AUTO_MIN_WORK",
     "QUANTILES",
     "Estimate",
     "WorstCase",
@@ -240,12 +241,18 @@ def _nominal(geometry: Geometry) -> np.ndarray:
     return np.array([geometry.a, geometry.b, geometry.R, geometry.r])
 
 
-def _backend(backend: str) -> str:
-    """``"numpy"`` or ``"numba"`` for ``backend`` in auto / numpy / numba (auto: numba when
-    installed).  The compiled kernels are :mod:`deltalib.tolerance_kernels`."""
+#: Built robots per call from which ``backend="auto"`` takes the compiled path: below it
+#: the numpy path is as fast and needs no compilation.
+AUTO_MIN_WORK = 2_000_000
+
+
+def _backend(backend: str, work: float = math.inf) -> str:
+    """``"numpy"`` or ``"numba"`` for ``backend`` in auto / numpy / numba.  ``"auto"`` is
+    numba when installed and the call evaluates at least :data:`AUTO_MIN_WORK` built
+    robots (``work``).  The compiled kernels are :mod:`deltalib.tolerance_kernels`."""
     if backend not in _BACKENDS:
         raise DeltaError(f"backend={backend!r}: choose one of {', '.join(map(repr, _BACKENDS))}")
-    if backend == "numpy":
+    if backend == "numpy" or (backend == "auto" and work < AUTO_MIN_WORK):
         return "numpy"
     try:
         from . import tolerance_kernels  # noqa: F401
@@ -554,15 +561,17 @@ def worst_case(geometry: Geometry, points, tol, *, method: str = "vertex", refin
 
     ``backend``: ``"numpy"`` (the reference), ``"numba"`` (the error evaluations in the
     compiled kernels of :mod:`deltalib.tolerance_kernels`), ``"auto"`` (numba when
-    installed); same results to rounding.
+    installed and the call is large, :data:`AUTO_MIN_WORK`); same results to rounding.
 
     Returns a :class:`WorstCase` (maxima (...,) and the maximising deviations (..., 4, 18)).
     """
-    bk = _backend(backend)
     if method not in _METHODS:
         raise DeltaError(f"method={method!r}: choose one of {', '.join(map(repr, _METHODS))}")
     t = _check_tol(geometry, tol)
     P0 = as_points(points)
+    m_active = int(np.count_nonzero(t))
+    per_point = 2.0**m_active if method == "enumerate" else 8 + 16 * m_active
+    bk = _backend(backend, per_point * P0[..., 0].size)
     shape = P0.shape[:-1]
     P = P0.reshape(-1, 3)
     theta = _nominal_angles(geometry, P)
@@ -690,10 +699,10 @@ def monte_carlo(geometry: Geometry, points, tol, *, samples: int = 1000, seed=0,
     The maximum is a lower bound of the worst case; the quantiles say how likely large
     errors are.  ``backend`` as in :func:`worst_case`; the compiled path reduces in the
     kernel (no n x N array of errors)."""
-    bk = _backend(backend)
     t = _check_tol(geometry, tol)
     q = sample_deviations(t, samples, seed=seed, distribution=distribution)
     P0 = as_points(points)
+    bk = _backend(backend, float(len(q)) * P0[..., 0].size)
     shape = P0.shape[:-1]
     P = P0.reshape(-1, 3)
     theta = _nominal_angles(geometry, P)
@@ -834,8 +843,8 @@ def certified(geometry: Geometry, tol, *, point=None, box=None, center=None, rto
     enclosures of Jp^-1 and of the leg factors over the widened region, every deviation
     of the box, and the actuator errors).  Over a box W_P, a branch and bound bisects the
     sub-box whose bound is furthest above the largest error found (:func:`worst_case` at
-    sub-box centres) until every bound is within ``rtol`` of it or ``max_boxes`` sub-boxes
-    have been evaluated (``converged`` False; the bound is guaranteed either way).
+    sub-box centres), starting from sub-boxes no wider than b / 6, until every bound is
+    within ``rtol`` of it or ``max_boxes`` sub-boxes have been evaluated (``converged`` False; the bound is guaranteed either way).
 
     Raises :class:`UnreachableError` when part of the region is not proved inside W,
     :class:`SingularityError` when J cannot be enclosed finitely.
@@ -907,7 +916,19 @@ def certified(geometry: Geometry, tol, *, point=None, box=None, center=None, rto
             pending.append((blo + bhi) / 2)
         leaves.append([blo, bhi, U, d])
 
-    bound(lo.copy(), hi.copy(), 1.5 * L[:3] + 1e-9 * max(1.0, float(np.max(span))))
+    # start from sub-boxes no wider than b / 6: over wider ones the enclosure of Jp^-1 is
+    # rarely finite, and splitting down to this width would spend the budget
+    counts = np.maximum(1, np.ceil(span / (geometry.b / 6.0))).astype(int)
+    if int(np.prod(counts)) + 2 > max_boxes:
+        counts = np.ones(3, int)
+    d0 = 1.5 * L[:3] + 1e-9 * max(1.0, float(np.max(span)))
+    edges = [np.linspace(lo[k], hi[k], counts[k] + 1) for k in range(3)]
+    for i in range(counts[0]):
+        for j in range(counts[1]):
+            for k in range(counts[2]):
+                blo = np.array([edges[0][i], edges[1][j], edges[2][k]])
+                bhi = np.array([edges[0][i + 1], edges[1][j + 1], edges[2][k + 1]])
+                bound(blo, bhi, d0)
     converged = False
     while True:
         if pending:

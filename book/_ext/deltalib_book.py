@@ -34,7 +34,7 @@ class _DropPlotlyMimeNotice(logging.Filter):
 _THESIS_EQ = re.compile(r"^eq-(\d+)-(\d+)(?:-(\d+))?$")
 #: Thesis chapter of each page; equations of ours (not in the thesis) are numbered
 #: N.a, N.b, ... within that chapter, in reading order.
-_PAGE_CHAPTER = {"01": 2, "02": 3, "03": 4, "04": 5, "05": 5, "06": 6, "07": 6}
+_PAGE_CHAPTER = {"01": 2, "02": 3, "03": 4, "04": 5, "05": 5, "06": 6, "07": 6, "08": 7}
 _LETTERS = "abcdefghijklmnopqrstuvwxyz"
 
 
