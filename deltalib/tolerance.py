@@ -69,6 +69,8 @@ from .workspace import box_corners, box_grid
 
 __all__ = [
     "PARAMETERS",
+    "LEG",
+    "KIND",
     "N_PARAMETERS",
     "DEFAULT_GRID",
     "AUTO_MIN_WORK",
@@ -97,7 +99,7 @@ __all__ = [
 #: Names of the 18 deviations of q, in order.
 PARAMETERS = tuple(f"{k}_{i}" for k in ("a", "b", "R", "r", "phi", "theta") for i in (1, 2, 3))
 N_PARAMETERS = len(PARAMETERS)
-#: Leg (0, 1, 2) and kind (0 a, 1 b, 2 R, 3 r, 4 phi, 5 theta) of each deviation.
+#: Leg (0, 1, 2) and kind (0 a, 1 b, 2 R, 3 r, 4 phi, 5 theta) of each deviation of q.
 LEG = np.tile(np.arange(3), 6)
 KIND = np.repeat(np.arange(6), 3)
 #: Default grid of W_P for the tolerance estimators (the thesis's 80 x 80 x 40 is an option).
