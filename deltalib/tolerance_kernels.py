@@ -30,48 +30,60 @@ _EX = np.array([1.0, -0.5, -0.5])
 _EY = np.array([0.0, _S3, -_S3])
 
 
-@nb.njit(cache=True, fastmath=False)
-def _error_one(nominal, px, py, pz, theta, q, out):
-    """Pose error of one built robot at one commanded point; returns False where the
-    built legs cannot close.  ``theta`` (3,): nominal IK angles; ``q`` (18,): deviations."""
-    a0, b0, R0, r0 = nominal[0], nominal[1], nominal[2], nominal[3]
-    Sx = np.empty(3)
-    Sy = np.empty(3)
-    Sz = np.empty(3)
-    rad = np.empty(3)
+@nb.njit(cache=True, inline="always")
+def _centre(nominal, i, ct, st, Q, k, trig, kt):
+    """Sphere centre S_i (x, y, z) and radius b_i of built leg i.  ``ct``, ``st``: cos and
+    sin of the commanded angle theta_i; the deviation is the row ``Q[k]`` (18,) and
+    ``trig[kt]`` (12,) holds its cos dphi_1..3, sin dphi_1..3, cos dtheta_1..3,
+    sin dtheta_1..3 (rows, not views: no reference counting in the inner loop)."""
+    a = nominal[0] + Q[k, i]
+    b = nominal[1] + Q[k, 3 + i]
+    R = nominal[2] + Q[k, 6 + i]
+    r = nominal[3] + Q[k, 9 + i]
+    c, s = trig[kt, i], trig[kt, 3 + i]
+    Ex, Ey = _EX[i], _EY[i]
+    ex = c * Ex - s * Ey
+    ey = c * Ey + s * Ex
+    cd, sd = trig[kt, 6 + i], trig[kt, 9 + i]
+    cth = ct * cd - st * sd          # cos(theta_i + dtheta_i)
+    sth = st * cd + ct * sd          # sin(theta_i + dtheta_i)
+    radial = R + a * cth
+    return radial * ex - r * Ex, radial * ey - r * Ey, a * sth, b
+
+
+@nb.njit(cache=True)
+def _trig(Q, k, trig, kt):
     for i in range(3):
-        a = a0 + q[i]
-        rad[i] = b0 + q[3 + i]
-        R = R0 + q[6 + i]
-        r = r0 + q[9 + i]
-        c, s = math.cos(q[12 + i]), math.sin(q[12 + i])
-        Ex, Ey = _EX[i], _EY[i]
-        ex = c * Ex - s * Ey
-        ey = c * Ey + s * Ex
-        th = theta[i] + q[15 + i]
-        radial = R + a * math.cos(th)
-        Sx[i] = radial * ex - r * Ex
-        Sy[i] = radial * ey - r * Ey
-        Sz[i] = a * math.sin(th)
-    n2x, n2y, n2z = Sx[1] - Sx[0], Sy[1] - Sy[0], Sz[1] - Sz[0]
-    n3x, n3y, n3z = Sx[2] - Sx[0], Sy[2] - Sy[0], Sz[2] - Sz[0]
+        trig[kt, i] = math.cos(Q[k, 12 + i])
+        trig[kt, 3 + i] = math.sin(Q[k, 12 + i])
+        trig[kt, 6 + i] = math.cos(Q[k, 15 + i])
+        trig[kt, 9 + i] = math.sin(Q[k, 15 + i])
+
+
+@nb.njit(cache=True)
+def _error_one(nominal, px, py, pz, ct, st, Q, k, trig, kt, out):
+    """Pose error of one built robot at one commanded point; returns False where the
+    built legs cannot close.  ``ct``, ``st`` (3,): cos and sin of the nominal IK angles;
+    ``Q[k]`` (18,): the deviations, ``trig[kt]`` their cosines and sines (:func:`_trig`)."""
+    x0, y0, z0, b0 = _centre(nominal, 0, ct[0], st[0], Q, k, trig, kt)
+    x1, y1, z1, b1 = _centre(nominal, 1, ct[1], st[1], Q, k, trig, kt)
+    x2, y2, z2, b2 = _centre(nominal, 2, ct[2], st[2], Q, k, trig, kt)
+    n2x, n2y, n2z = x1 - x0, y1 - y0, z1 - z0
+    n3x, n3y, n3z = x2 - x0, y2 - y0, z2 - z0
     dx = n2y * n3z - n2z * n3y
     dy = n2z * n3x - n2x * n3z
     dz = n2x * n3y - n2y * n3x
     dd = dx * dx + dy * dy + dz * dz
-    b1sq = rad[0] * rad[0]
-    c2 = 0.5 * (n2x * n2x + n2y * n2y + n2z * n2z + b1sq - rad[1] * rad[1])
-    c3 = 0.5 * (n3x * n3x + n3y * n3y + n3z * n3z + b1sq - rad[2] * rad[2])
-    # n3 x d and d x n2
-    ax = n3y * dz - n3z * dy
+    b1sq = b0 * b0
+    c2 = 0.5 * (n2x * n2x + n2y * n2y + n2z * n2z + b1sq - b1 * b1)
+    c3 = 0.5 * (n3x * n3x + n3y * n3y + n3z * n3z + b1sq - b2 * b2)
+    ax = n3y * dz - n3z * dy           # n3 x d
     ay = n3z * dx - n3x * dz
     az = n3x * dy - n3y * dx
-    bx = dy * n2z - dz * n2y
+    bx = dy * n2z - dz * n2y           # d x n2
     by = dz * n2x - dx * n2z
     bz = dx * n2y - dy * n2x
-    scale = 0.0
-    for i in range(3):
-        scale = max(scale, abs(Sx[i]), abs(Sy[i]), abs(Sz[i]))
+    scale = max(abs(x0), abs(y0), abs(z0), abs(x1), abs(y1), abs(z1), abs(x2), abs(y2), abs(z2))
     scale = scale**4 + 1e-300
     if not dd > 1e-24 * scale:
         return False
@@ -81,11 +93,11 @@ def _error_one(nominal, px, py, pz, theta, q, out):
     h2 = (b1sq - (Qx * Qx + Qy * Qy + Qz * Qz)) / dd
     if not h2 >= 0.0:
         return False
-    side = (px - Sx[0] - Qx) * dx + (py - Sy[0] - Qy) * dy + (pz - Sz[0] - Qz) * dz
+    side = (px - x0 - Qx) * dx + (py - y0 - Qy) * dy + (pz - z0 - Qz) * dz
     t = math.sqrt(h2) if side >= 0.0 else -math.sqrt(h2)
-    out[0] = Sx[0] + Qx + t * dx - px
-    out[1] = Sy[0] + Qy + t * dy - py
-    out[2] = Sz[0] + Qz + t * dz - pz
+    out[0] = x0 + Qx + t * dx - px
+    out[1] = y0 + Qy + t * dy - py
+    out[2] = z0 + Qz + t * dz - pz
     return True
 
 
@@ -100,9 +112,13 @@ def errors(nominal, P, theta, Q):
     ok = np.zeros((n, K), dtype=np.bool_)
     for p in nb.prange(n):
         out = np.empty(3)
-        qi = np.int64(p) * stride
+        trig = np.empty((1, 12))
+        ct = np.cos(theta[p])
+        st = np.sin(theta[p])
+        Qp = Q[np.int64(p) * stride]
         for k in range(K):
-            if _error_one(nominal, P[p, 0], P[p, 1], P[p, 2], theta[p], Q[qi, k], out):
+            _trig(Qp, k, trig, 0)
+            if _error_one(nominal, P[p, 0], P[p, 1], P[p, 2], ct, st, Qp, k, trig, 0, out):
                 e[p, k, 0] = out[0]
                 e[p, k, 1] = out[1]
                 e[p, k, 2] = out[2]
@@ -111,19 +127,47 @@ def errors(nominal, P, theta, Q):
 
 
 @nb.njit(cache=True)
-def _quantile_sorted_select(v, qs, res, row):
-    """numpy's default (linear) quantiles of v for each q in qs, by selection: v is
-    partially reordered."""
+def _select(v, lo, hi, k):
+    """Reorder v[lo:hi] in place so that v[k] is its (k - lo)-th smallest value, with
+    v[lo:k] <= v[k] <= v[k + 1:hi] (quickselect, Hoare partition, median-of-three)."""
+    while hi - lo > 1:
+        mid = (lo + hi - 1) // 2
+        a, b, c = v[lo], v[mid], v[hi - 1]
+        pivot = max(min(a, b), min(max(a, b), c))
+        i, j = lo, hi - 1
+        while i <= j:
+            while v[i] < pivot:
+                i += 1
+            while v[j] > pivot:
+                j -= 1
+            if i <= j:
+                v[i], v[j] = v[j], v[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j + 1
+        elif k >= i:
+            lo = i
+        else:
+            return
+
+
+@nb.njit(cache=True)
+def _quantiles(v, qs, res, row):
+    """numpy's default ("linear") quantiles of v for the ascending qs, into res[:, row];
+    v is reordered in place."""
     N = v.shape[0]
+    start = 0
     for j in range(qs.shape[0]):
         pos = qs[j] * (N - 1)
         lo = int(math.floor(pos))
-        hi = min(lo + 1, N - 1)
-        part = np.partition(v, lo)
-        vlo = part[lo]
+        if lo >= start:
+            _select(v, start, N, lo)
+            start = lo + 1
+        vlo = v[lo]
         vhi = vlo
-        if hi > lo:
-            vhi = np.min(part[lo + 1:])
+        if lo + 1 < N and pos > lo:
+            vhi = np.min(v[lo + 1:])
         res[j, row] = vlo + (vhi - vlo) * (pos - lo)
 
 
@@ -138,12 +182,17 @@ def mc_reduce(nominal, P, theta, Q, qs):
     mx = np.full((n, 4), np.nan)
     quant = np.full((nq, n, 4), np.nan)
     ok = np.ones(n, dtype=np.bool_)
+    trig = np.empty((K, 12))                 # the deviations' cosines and sines, once
+    for k in range(K):
+        _trig(Q, k, trig, k)
     for p in nb.prange(n):
         out = np.empty(3)
         vals = np.empty((4, K))
+        ct = np.cos(theta[p])
+        st = np.sin(theta[p])
         good = True
         for k in range(K):
-            if not _error_one(nominal, P[p, 0], P[p, 1], P[p, 2], theta[p], Q[k], out):
+            if not _error_one(nominal, P[p, 0], P[p, 1], P[p, 2], ct, st, Q, k, trig, k, out):
                 good = False
                 break
             vals[0, k] = abs(out[0])
@@ -155,8 +204,8 @@ def mc_reduce(nominal, P, theta, Q, qs):
             continue
         res = np.empty((nq, 4))
         for o in range(4):
-            mx[p, o] = np.max(vals[o])
-            _quantile_sorted_select(vals[o].copy(), qs, res, o)
+            mx[p, o] = np.max(vals[o])  # before the reordering of _quantiles
+            _quantiles(vals[o], qs, res, o)
         for j in range(nq):
             for o in range(4):
                 quant[j, p, o] = res[j, o]
