@@ -1,0 +1,683 @@
+/* deltalib.js: the core computations of deltalib, ported to the browser for the book's
+ * live explorers.  A classic script (no module loader, so that it also runs from file://)
+ * that sets window.deltalib.  The Python library is the reference; this port covers only
+ * what the explorers need, and tests/browser/test_explorers.py holds the two together on
+ * random cases exported by deltalib.book.port_cases.
+ *
+ * Public functions take and return the quantities, units and JSON keys of the command line
+ * (`python -m deltalib ... --json`): lengths in the geometry's unit, angles in degrees,
+ * G = {a, b, R, r}.
+ *
+ *   ik(G, P)                -> {theta_deg: [t1, t2, t3]}        (eqs. 2.5-2.11)
+ *   fk(G, theta_deg)        -> {point: [x, y, z]}               (eqs. 2.19-2.22)
+ *   workspace(G, box, center) -> {corners_inside, box_inside, outside_point}
+ *   stiffness(G, P, k = 1)  -> {stiffness_index, condition_index}  (section 3.2)
+ *   error(G, P, eps_deg)    -> {dx, dy, dz, overall}            (Algorithm 1)
+ *   level2(G, box, accuracy, {center, grid, eps_deg}) -> {eps_d_deg, roots_deg}
+ *
+ * Bad input throws an Error whose message names the problem and the value.
+ *
+ * workspace: corners_inside is the thesis's eight-corner test (eq. 2.41), exactly as in
+ * deltalib.  box_inside is, here, the largest h_i over a 21 x 21 x 21 grid of the box (the
+ * grid deltalib searches) refined by a projected gradient ascent of each h_i from its
+ * worst grid point; deltalib refines with scipy's L-BFGS-B instead.  The two find the same
+ * local maxima to the optimisers' tolerances, so they can disagree only when the largest
+ * h_i over the box is within that tolerance of zero (the box touches the boundary of W).
+ *
+ * level2: scipy's brentq (scipy/optimize/Zeros/brentq.c, by Charles Harris) step for
+ * step, with deltalib's xtol = 1e-12 rad and rtol = 4 * machine epsilon, so the roots agree.
+ */
+(function (root) {
+  "use strict";
+
+  var SQ3 = Math.sqrt(3.0) / 2.0;
+  // outward unit vectors e_i of the legs at phi_i = 0, 120, 240 degrees (exact halves)
+  var COS = [1.0, -0.5, -0.5];
+  var SIN = [0.0, SQ3, -SQ3];
+  var SINGULAR_TOL = 1e-9;
+  var DEG = Math.PI / 180.0;    // numpy's deg2rad factor
+  var RAD = 180.0 / Math.PI;    // numpy's rad2deg factor
+  var EPS = 2.220446049250313e-16;
+  // sign patterns of the eight corners of the input box (itertools.product((1, -1), repeat=3))
+  var CORNERS = [[1, 1, 1], [1, 1, -1], [1, -1, 1], [1, -1, -1],
+                 [-1, 1, 1], [-1, 1, -1], [-1, -1, 1], [-1, -1, -1]];
+  var GRID = [80, 80, 40];          // the thesis's grid of W_P (deltalib.casestudy.GRID)
+  var EPS_INTERVAL_DEG = [0.001, 0.5];
+
+  // --- formatting and checks ---------------------------------------------------------
+  function g6(v) {            // Python's format(v, ".6g"), near enough for messages
+    if (!isFinite(v)) { return String(v); }
+    var s = Number(v).toPrecision(6);
+    if (s.indexOf("e") >= 0) {
+      var m = s.split("e");
+      var mant = m[0].indexOf(".") >= 0 ? m[0].replace(/0+$/, "").replace(/\.$/, "") : m[0];
+      var ex = parseInt(m[1], 10);
+      return mant + "e" + (ex < 0 ? "-" : "+") + (Math.abs(ex) < 10 ? "0" : "") + Math.abs(ex);
+    }
+    return s.indexOf(".") >= 0 ? s.replace(/0+$/, "").replace(/\.$/, "") : s;
+  }
+  function list(v) { return "[" + v.map(function (x) { return String(x); }).join(", ") + "]"; }
+  function fail(kind, message) {
+    var e = new Error(message);
+    e.name = kind;
+    throw e;
+  }
+  function isNum(v) { return typeof v === "number" && !isNaN(v); }
+
+  function geometry(G) {
+    if (G === null || typeof G !== "object") { fail("GeometryError", "geometry must be an object {a, b, R, r}; got " + G); }
+    var out = {};
+    ["a", "b", "R", "r"].forEach(function (name) {
+      var v = G[name];
+      if (typeof v === "string" && v.trim() !== "") { v = Number(v); }
+      if (!isNum(v)) { fail("GeometryError", "geometry field " + name + "=" + JSON.stringify(G[name]) + " is not a number"); }
+      if (!isFinite(v)) { fail("GeometryError", "geometry field " + name + "=" + v + " is not finite"); }
+      if (v <= 0) { fail("GeometryError", "geometry field " + name + "=" + v + " must be positive"); }
+      out[name] = v;
+    });
+    var reach = out.R + out.a - out.r;
+    if (out.b <= Math.abs(reach)) {
+      fail("GeometryError", "geometry a=" + g6(out.a) + ", b=" + g6(out.b) + ", R=" + g6(out.R) + ", r=" + g6(out.r) +
+           " cannot assemble at theta = 0: need b > |R + a - r| = " + g6(Math.abs(reach)));
+    }
+    out.name = "Geometry(a=" + out.a + ", b=" + out.b + ", R=" + out.R + ", r=" + out.r + ")";
+    return out;
+  }
+  function home(g) { var reach = g.R + g.a - g.r; return [0.0, 0.0, Math.sqrt(g.b * g.b - reach * reach)]; }
+
+  function triple(v, name, what) {
+    if (!Array.isArray(v) && !(v && typeof v.length === "number")) { fail("InputError", name + " must be three numbers (" + what + "); got " + JSON.stringify(v)); }
+    if (v.length !== 3) { fail("InputError", name + " must be three numbers (" + what + "); got " + v.length + " values"); }
+    var out = [];
+    for (var i = 0; i < 3; i++) {
+      var x = v[i];
+      if (typeof x === "string" && x.trim() !== "") { x = Number(x); }
+      if (typeof x !== "number") { fail("InputError", name + " must be three numbers (" + what + "); got " + JSON.stringify(v)); }
+      out.push(x);
+    }
+    if (!out.every(isFinite)) { fail("InputError", name + " contains NaN or inf: " + list(out)); }
+    return out;
+  }
+  function positiveTriple(v, name, what) {
+    var t = triple(v, name, what);
+    if (Math.min.apply(null, t) <= 0) { fail("InputError", name + " must be positive and finite; got " + list(t)); }
+    return t;
+  }
+
+  // --- inverse kinematics (eqs. 2.5-2.11) --------------------------------------------
+  // Leg coordinates (u_i, v_i, w_i) of C_i relative to A_i (eq. 2.1), then the half-angle
+  // quadratic (G + E) t^2 - 2 F t + (G - E) = 0 (eq. 2.9), the root with the smaller |t|.
+  // out: theta (rad) per leg into th[0..2]; returns 0 when reachable, else the leg
+  // (1..3) that cannot reach it, with its discriminant D in dOut[0].
+  function ikRad(g, x, y, z, th, dOut) {
+    var a = g.a, b = g.b, off = g.r - g.R, ab = a * a - b * b;
+    for (var i = 0; i < 3; i++) {
+      var c = COS[i], s = SIN[i];
+      var u = x * c + y * s + off, v = -x * s + y * c, w = z;
+      var Gq = u * u + v * v + w * w + ab;
+      var Ec = 2.0 * a * u, Fc = 2.0 * a * w;
+      var D = Ec * Ec + Fc * Fc - Gq * Gq;
+      var scale = Ec * Ec + Fc * Fc;
+      var sqrtD = Math.sqrt(D > 0.0 ? D : 0.0);
+      var q = Fc + (Fc >= 0.0 ? sqrtD : -sqrtD);
+      var ta = q / (Gq + Ec);
+      if (isNaN(ta)) { ta = Infinity; }
+      var tb = q === 0.0 ? Fc / (Gq + Ec) : (Gq - Ec) / q;
+      var t = Math.abs(ta) < Math.abs(tb) ? ta : tb;
+      var ok = D >= -1e-12 * Math.max(scale, 1e-300) && isFinite(t);
+      if (!ok) { if (dOut) { dOut[0] = D; } return i + 1; }
+      th[i] = 2.0 * Math.atan(t);
+    }
+    return 0;
+  }
+
+  function ikChecked(g, P) {
+    var th = [0, 0, 0], D = [0];
+    var leg = ikRad(g, P[0], P[1], P[2], th, D);
+    if (leg) {
+      fail("UnreachableError", "point " + list(P) + " is outside the workspace of " + g.name +
+           ": leg " + leg + " cannot reach it (h_" + leg + " = " + g6(-D[0]) + " > 0)");
+    }
+    return th;
+  }
+
+  // --- forward kinematics (eqs. 2.19-2.22) -------------------------------------------
+  // Sphere centres S_i = B_i - r e_i; P = S_1 + Q + step d with d = (S_2 - S_1) x (S_3 - S_1),
+  // the larger-z intersection.  Writes P into out[0..2] and the centres' plane normal d
+  // and S_1 into aux (if given); returns 0, 1 (collinear centres) or 2 (spheres do not meet,
+  // with b's shortfall in aux.short).
+  function fkRad(g, t0, t1, t2, out, aux) {
+    var a = g.a, rad = g.R - g.r, b = g.b;
+    var r0 = rad + a * Math.cos(t0), r1 = rad + a * Math.cos(t1), r2 = rad + a * Math.cos(t2);
+    var s0x = r0 * COS[0], s0y = r0 * SIN[0], s0z = a * Math.sin(t0);
+    var s1x = r1 * COS[1], s1y = r1 * SIN[1], s1z = a * Math.sin(t1);
+    var s2x = r2 * COS[2], s2y = r2 * SIN[2], s2z = a * Math.sin(t2);
+    var n2x = s1x - s0x, n2y = s1y - s0y, n2z = s1z - s0z;
+    var n3x = s2x - s0x, n3y = s2y - s0y, n3z = s2z - s0z;
+    var dx = n2y * n3z - n2z * n3y, dy = n2z * n3x - n2x * n3z, dz = n2x * n3y - n2y * n3x;
+    var dd = dx * dx + dy * dy + dz * dz;
+    var h22 = 0.5 * (n2x * n2x + n2y * n2y + n2z * n2z);
+    var h33 = 0.5 * (n3x * n3x + n3y * n3y + n3z * n3z);
+    // n3 x d and d x n2
+    var c1x = n3y * dz - n3z * dy, c1y = n3z * dx - n3x * dz, c1z = n3x * dy - n3y * dx;
+    var c2x = dy * n2z - dz * n2y, c2y = dz * n2x - dx * n2z, c2z = dx * n2y - dy * n2x;
+    var qx = (h22 * c1x + h33 * c2x) / dd, qy = (h22 * c1y + h33 * c2y) / dd, qz = (h22 * c1z + h33 * c2z) / dd;
+    var h2 = (b * b - (qx * qx + qy * qy + qz * qz)) / dd;
+    if (!(dd > 1e-24 * a * a * a * a)) { return 1; }
+    if (!(h2 >= 0.0)) { if (aux) { aux.short = Math.sqrt(-h2 * dd); } return 2; }
+    var step = (dz >= 0.0 ? 1.0 : -1.0) * Math.sqrt(h2);
+    out[0] = s0x + qx + step * dx;
+    out[1] = s0y + qy + step * dy;
+    out[2] = s0z + qz + step * dz;
+    if (aux) { aux.dx = dx; aux.dy = dy; aux.dz = dz; aux.sx = s0x; aux.sy = s0y; aux.sz = s0z; }
+    return 0;
+  }
+
+  function degList(th) {
+    // degrees as typed: 12 significant digits undo the deg -> rad -> deg rounding
+    return list(th.map(function (t) { return Number((t * RAD).toPrecision(12)); }));
+  }
+
+  // --- Jacobian factors with the singularity checks (deltalib.kinematics.checked_factors)
+  // n: the rows n_i of Jp (unit distal-link vectors), dth: diagonal of J_theta, det Jp.
+  function factors(g, x, y, z, th, n, dth) {
+    var a = g.a, off = g.r - g.R;
+    for (var i = 0; i < 3; i++) {
+      var c1 = Math.cos(th[i]), s1 = Math.sin(th[i]);
+      var radial = off - a * c1;
+      var nx = (x + radial * COS[i]) / g.b, ny = (y + radial * SIN[i]) / g.b, nz = (z - a * s1) / g.b;
+      n[3 * i] = nx; n[3 * i + 1] = ny; n[3 * i + 2] = nz;
+      var ne = nx * COS[i] + ny * SIN[i];
+      dth[i] = a * (-s1 * ne + c1 * nz);
+    }
+    return n[0] * (n[4] * n[8] - n[5] * n[7]) + n[1] * (n[5] * n[6] - n[3] * n[8]) + n[2] * (n[3] * n[7] - n[4] * n[6]);
+  }
+  // 0: regular; 1: type I; 2: type II singularity (measures into m[0], m[1])
+  function singular(g, det, dth, m) {
+    var t1 = Math.min(Math.abs(dth[0]), Math.abs(dth[1]), Math.abs(dth[2])) / g.a, t2 = Math.abs(det);
+    if (m) { m[0] = t1; m[1] = t2; }
+    if (!(t1 > SINGULAR_TOL)) { return 1; }
+    if (!(t2 > SINGULAR_TOL)) { return 2; }
+    return 0;
+  }
+  function checkRegular(g, P, th, n, dth) {
+    var det = factors(g, P[0], P[1], P[2], th, n, dth), m = [0, 0];
+    var kind = singular(g, det, dth, m);
+    if (kind) {
+      var what = kind === 1 ? "type I (a leg stretched or folded)" : "type II (distal links parallel to one plane)";
+      fail("SingularityError", "point " + list(P) + " is at a " + what + " singularity of " + g.name +
+           " (measure " + Number(m[kind - 1]).toPrecision(3) + " <= " + SINGULAR_TOL + ")");
+    }
+    return det;
+  }
+
+  // --- eigenvalues of a symmetric 3x3 matrix in closed form (deltalib.stiffness.sym3_eigvalsh)
+  function cross(u, v) { return [u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]]; }
+  function dot(u, v) { return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]; }
+  function sym3(A, det, out) {
+    var a11 = A[0], a22 = A[4], a33 = A[8], a12 = A[1], a13 = A[2], a23 = A[5];
+    var q = (a11 + a22 + a33) / 3.0;
+    var p1 = a12 * a12 + a13 * a13 + a23 * a23;
+    var b11 = a11 - q, b22 = a22 - q, b33 = a33 - q;
+    var p = Math.sqrt((b11 * b11 + b22 * b22 + b33 * b33 + 2.0 * p1) / 6.0);
+    var detB = (b11 * (b22 * b33 - a23 * a23) - a12 * (a12 * b33 - a23 * a13) + a13 * (a12 * a23 - b22 * a13));
+    var rr = p > 0.0 ? detB / (2.0 * p * p * p) : 0.0;
+    if (isNaN(rr)) { rr = 0.0; }
+    var phi = Math.acos(Math.min(Math.max(rr, -1.0), 1.0)) / 3.0;
+    var top = phi <= Math.PI / 6.0;
+    var lone = q + 2.0 * p * (top ? Math.cos(phi) : Math.cos(phi + 2.0 * Math.PI / 3.0));
+    var M0 = [A[0] - lone, A[1], A[2]], M1 = [A[3], A[4] - lone, A[5]], M2 = [A[6], A[7], A[8] - lone];
+    var c = [cross(M1, M2), cross(M2, M0), cross(M0, M1)];
+    var best = 0, bn = dot(c[0], c[0]);
+    for (var j = 1; j < 3; j++) { var cn = dot(c[j], c[j]); if (cn > bn) { bn = cn; best = j; } }
+    var v = c[best], vn = Math.sqrt(dot(v, v));
+    if (!(vn > 0.0)) { v = [0.0, 0.0, 1.0]; } else { v = [v[0] / vn, v[1] / vn, v[2] / vn]; }
+    var av = [Math.abs(v[0]), Math.abs(v[1]), Math.abs(v[2])];
+    var k = 0;
+    if (av[1] < av[k]) { k = 1; }
+    if (av[2] < av[k]) { k = 2; }
+    var axis = [0, 0, 0]; axis[k] = 1.0;
+    var u1 = cross(v, axis), u1n = Math.sqrt(dot(u1, u1));
+    u1 = [u1[0] / u1n, u1[1] / u1n, u1[2] / u1n];
+    var u2 = cross(v, u1);
+    function mul(x) { return [A[0] * x[0] + A[1] * x[1] + A[2] * x[2], A[3] * x[0] + A[4] * x[1] + A[5] * x[2], A[6] * x[0] + A[7] * x[1] + A[8] * x[2]]; }
+    var Au1 = mul(u1), Au2 = mul(u2);
+    var c11 = dot(u1, Au1), c22 = dot(u2, Au2), c12 = dot(u1, Au2);
+    var mean = 0.5 * (c11 + c22), radius = Math.hypot(0.5 * (c11 - c22), c12);
+    var hi2 = mean + radius, lo2 = mean - radius;
+    var lmax = top ? lone : hi2, lmid = top ? hi2 : lo2, lmin = top ? lo2 : lone;
+    if (det !== undefined && det !== null) {
+      var prod = lmid * lmax;
+      if (prod > 0.0) { lmin = Math.min(det / prod, lmid); }
+    }
+    lmid = Math.min(Math.max(lmid, lmin), lmax);
+    out[0] = lmin; out[1] = lmid; out[2] = lmax;
+    return out;
+  }
+
+  // stiffness eigenvalues at a regular pose from its factors (K = k sum n_i n_i^T / dth_i^2)
+  var _K = new Float64Array(9), _sig = [0, 0, 0];
+  function stiffnessFrom(n, dth, det, k, out) {
+    for (var j = 0; j < 9; j++) { _K[j] = 0.0; }
+    for (var i = 0; i < 3; i++) {
+      var w = k / (dth[i] * dth[i]);
+      for (var r = 0; r < 3; r++) {
+        for (var s = 0; s < 3; s++) { _K[3 * r + s] += w * n[3 * i + r] * n[3 * i + s]; }
+      }
+    }
+    var detK = k * k * k * det * det / ((dth[0] * dth[0]) * (dth[1] * dth[1]) * (dth[2] * dth[2]));
+    sym3(_K, detK, _sig);
+    out[0] = 1.0 / _sig[0];           // kappa_s
+    out[1] = _sig[0] / _sig[2];       // eta_s
+    return out;
+  }
+  function checkK(k) {
+    if (k === undefined || k === null) { return 1.0; }
+    if (typeof k === "string" && k.trim() !== "") { k = Number(k); }
+    if (typeof k !== "number" || !isFinite(k) || k <= 0.0) { fail("InputError", "actuator stiffness k=" + k + " must be positive and finite"); }
+    return k;
+  }
+
+  // --- geometric error model (Algorithm 1) -------------------------------------------
+  // Forward kinematics at the eight corners theta_0 +/- eps, each in the assembly mode
+  // nearest P_0 (of the two mirror images in the plane of the sphere centres).  Writes
+  // dx, dy, dz, overall into out; returns false if a corner cannot assemble.
+  var _pc = [0, 0, 0], _aux = {};
+  function errorFrom(g, x, y, z, th, eps, out) {
+    var mx = 0, my = 0, mz = 0, mo = 0;
+    for (var c = 0; c < 8; c++) {
+      var s = CORNERS[c];
+      if (fkRad(g, th[0] + eps * s[0], th[1] + eps * s[1], th[2] + eps * s[2], _pc, _aux) !== 0) { return false; }
+      var dn = Math.sqrt(_aux.dx * _aux.dx + _aux.dy * _aux.dy + _aux.dz * _aux.dz);
+      var ux = _aux.dx / dn, uy = _aux.dy / dn, uz = _aux.dz / dn;
+      var proj = 2.0 * ((_pc[0] - _aux.sx) * ux + (_pc[1] - _aux.sy) * uy + (_pc[2] - _aux.sz) * uz);
+      var px = _pc[0], py = _pc[1], pz = _pc[2];
+      var qx = px - proj * ux, qy = py - proj * uy, qz = pz - proj * uz;
+      var dp = (px - x) * (px - x) + (py - y) * (py - y) + (pz - z) * (pz - z);
+      var dq = (qx - x) * (qx - x) + (qy - y) * (qy - y) + (qz - z) * (qz - z);
+      if (dq < dp) { px = qx; py = qy; pz = qz; dp = dq; }
+      var ex = Math.abs(px - x), ey = Math.abs(py - y), ez = Math.abs(pz - z);
+      if (ex > mx) { mx = ex; }
+      if (ey > my) { my = ey; }
+      if (ez > mz) { mz = ez; }
+      var eo = Math.sqrt(dp);
+      if (eo > mo) { mo = eo; }
+    }
+    out[0] = mx; out[1] = my; out[2] = mz; out[3] = mo;
+    return true;
+  }
+  function checkEpsDeg(e) {
+    if (typeof e === "string" && e.trim() !== "") { e = Number(e); }
+    if (typeof e !== "number" || !isFinite(e) || !(e > 0 && e < 90)) {
+      fail("InputError", "eps_deg must be positive and below 90 degrees, got " + e);
+    }
+    return e;
+  }
+
+  // --- workspace: the torus functions h_i of eq. 2.39 --------------------------------
+  function hLeg(g, x, y, z, i) {
+    var u = x * COS[i] + y * SIN[i] + (g.r - g.R), v = -x * SIN[i] + y * COS[i], w = z;
+    var s = u * u + v * v + w * w + (g.a * g.a - g.b * g.b);
+    return s * s - 4.0 * g.a * g.a * (u * u + w * w);
+  }
+  function hGrad(g, x, y, z, i, out) {
+    var c = COS[i], sn = SIN[i];
+    var u = x * c + y * sn + (g.r - g.R), v = -x * sn + y * c, w = z;
+    var s = u * u + v * v + w * w + (g.a * g.a - g.b * g.b);
+    var a2 = g.a * g.a;
+    var hu = 4.0 * s * u - 8.0 * a2 * u, hv = 4.0 * s * v, hw = 4.0 * s * w - 8.0 * a2 * w;
+    out[0] = hu * c - hv * sn; out[1] = hu * sn + hv * c; out[2] = hw;
+    return s * s - 4.0 * a2 * (u * u + w * w);
+  }
+  function inside(g, x, y, z) { return hLeg(g, x, y, z, 0) <= 0 && hLeg(g, x, y, z, 1) <= 0 && hLeg(g, x, y, z, 2) <= 0; }
+  function linspace(lo, hi, n) {     // numpy.linspace: i * step + start, the last one exact
+    var out = new Float64Array(n), step = (hi - lo) / (n - 1);
+    for (var i = 0; i < n; i++) { out[i] = i * step + lo; }
+    out[n - 1] = hi;
+    return out;
+  }
+  function boxArgs(box, center) {
+    var size = triple(box, "box size", "edge lengths LX, LY, LZ");
+    if (Math.min.apply(null, size) <= 0) { fail("InputError", "box size must be positive and finite; got " + list(size)); }
+    return [size, triple(center, "box center", "x, y, z")];
+  }
+  // largest value of h_i over the box [lo, hi] from p, by projected gradient ascent with
+  // a backtracking (Armijo) line search on the projection arc
+  function ascend(g, i, p, lo, hi) {
+    var gr = [0, 0, 0], x = p.slice(), f = hGrad(g, x[0], x[1], x[2], i, gr);
+    var step = 1.0, span = Math.max(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]);
+    var gn = Math.sqrt(dot(gr, gr));
+    if (gn > 0) { step = 0.1 * span / gn; }
+    for (var it = 0; it < 500; it++) {
+      var moved = false;
+      for (var tries = 0; tries < 60; tries++) {
+        var y = [0, 0, 0];
+        for (var k = 0; k < 3; k++) { y[k] = Math.min(Math.max(x[k] + step * gr[k], lo[k]), hi[k]); }
+        var dxv = [y[0] - x[0], y[1] - x[1], y[2] - x[2]];
+        var fy = hLeg(g, y[0], y[1], y[2], i);
+        if (fy >= f + 1e-4 * dot(gr, dxv) && fy > f) { x = y; moved = true; break; }
+        step *= 0.5;
+      }
+      if (!moved) { break; }
+      var fold = f;
+      f = hGrad(g, x[0], x[1], x[2], i, gr);
+      step *= 2.0;
+      if (f - fold <= 1e-15 * Math.max(Math.abs(f), 1e-300)) { break; }
+    }
+    return {p: x, h: f};
+  }
+  function boxCheck(g, size, center, n) {
+    n = n || 21;
+    var lo = [0, 0, 0], hi = [0, 0, 0];
+    for (var k = 0; k < 3; k++) { lo[k] = center[k] - size[k] / 2; hi[k] = center[k] + size[k] / 2; }
+    var corners = true;
+    for (var sx = -1; sx <= 1; sx += 2) {
+      for (var sy = -1; sy <= 1; sy += 2) {
+        for (var sz = -1; sz <= 1; sz += 2) {
+          var cx = center[0] + 0.5 * sx * size[0], cy = center[1] + 0.5 * sy * size[1], cz = center[2] + 0.5 * sz * size[2];
+          for (var i = 0; i < 3; i++) { if (!(hLeg(g, cx, cy, cz, i) < 0.0)) { corners = false; } }
+        }
+      }
+    }
+    var ax = linspace(lo[0], hi[0], n), ay = linspace(lo[1], hi[1], n), az = linspace(lo[2], hi[2], n);
+    var worst = [-Infinity, -Infinity, -Infinity], at = [null, null, null];
+    for (var ix = 0; ix < n; ix++) {
+      for (var iy = 0; iy < n; iy++) {
+        for (var iz = 0; iz < n; iz++) {
+          for (var leg = 0; leg < 3; leg++) {
+            var hv = hLeg(g, ax[ix], ay[iy], az[iz], leg);
+            if (hv > worst[leg]) { worst[leg] = hv; at[leg] = [ax[ix], ay[iy], az[iz]]; }
+          }
+        }
+      }
+    }
+    var bestH = -Infinity, bestP = null;
+    for (var j = 0; j < 3; j++) {
+      var res = ascend(g, j, at[j], lo, hi);
+      if (worst[j] > bestH) { bestH = worst[j]; bestP = at[j]; }
+      if (res.h > bestH) { bestH = res.h; bestP = res.p; }
+    }
+    var boxInside = bestH <= 0.0;
+    return {corners_inside: corners, box_inside: boxInside, outside_point: boxInside ? null : bestP, worst_h: bestH};
+  }
+
+  // --- Brent's method: scipy/optimize/Zeros/brentq.c, step for step -------------------
+  function brentq(f, xa, xb, xtol, rtol, iter) {
+    var xpre = xa, xcur = xb, xblk = 0.0, fblk = 0.0, spre = 0.0, scur = 0.0, sbis, delta, stry, dpre, dblk;
+    var fpre = f(xpre), fcur = f(xcur);
+    if (fpre === 0) { return xpre; }
+    if (fcur === 0) { return xcur; }
+    if ((fpre < 0) === (fcur < 0)) { fail("DesignError", "brentq: f(a) and f(b) must have different signs"); }
+    for (var i = 0; i < iter; i++) {
+      if (fpre !== 0 && fcur !== 0 && ((fpre < 0) !== (fcur < 0))) {
+        xblk = xpre; fblk = fpre; spre = scur = xcur - xpre;
+      }
+      if (Math.abs(fblk) < Math.abs(fcur)) {
+        xpre = xcur; xcur = xblk; xblk = xpre;
+        fpre = fcur; fcur = fblk; fblk = fpre;
+      }
+      delta = (xtol + rtol * Math.abs(xcur)) / 2;
+      sbis = (xblk - xcur) / 2;
+      if (fcur === 0 || Math.abs(sbis) < delta) { return xcur; }
+      if (Math.abs(spre) > delta && Math.abs(fcur) < Math.abs(fpre)) {
+        if (xpre === xblk) {
+          stry = -fcur * (xcur - xpre) / (fcur - fpre);                       // interpolate
+        } else {
+          dpre = (fpre - fcur) / (xpre - xcur);                               // extrapolate
+          dblk = (fblk - fcur) / (xblk - xcur);
+          stry = -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre));
+        }
+        if (2 * Math.abs(stry) < Math.min(Math.abs(spre), 3 * Math.abs(sbis) - delta)) {
+          spre = scur; scur = stry;                                           // good short step
+        } else {
+          spre = sbis; scur = sbis;                                           // bisect
+        }
+      } else {
+        spre = sbis; scur = sbis;
+      }
+      xpre = xcur; fpre = fcur;
+      if (Math.abs(scur) > delta) { xcur += scur; } else { xcur += (sbis > 0 ? delta : -delta); }
+      fcur = f(xcur);
+    }
+    fail("DesignError", "brentq did not converge after " + iter + " iterations");
+  }
+
+  // The points of the prescribed workspace's grid, prepared for Algorithm 1 at any eps:
+  // theta_0 of every point, each checked reachable and regular (as deltalib refuses).
+  function prepareGrid(g, size, center, grid) {
+    var ax = linspace(center[0] - size[0] / 2, center[0] + size[0] / 2, grid[0]);
+    var ay = linspace(center[1] - size[1] / 2, center[1] + size[1] / 2, grid[1]);
+    var az = linspace(center[2] - size[2] / 2, center[2] + size[2] / 2, grid[2]);
+    var N = grid[0] * grid[1] * grid[2];
+    var P = new Float64Array(3 * N), T = new Float64Array(3 * N);
+    var th = [0, 0, 0], n = new Float64Array(9), dth = [0, 0, 0], m = 0;
+    for (var ix = 0; ix < grid[0]; ix++) {
+      for (var iy = 0; iy < grid[1]; iy++) {
+        for (var iz = 0; iz < grid[2]; iz++) {
+          var p = [ax[ix], ay[iy], az[iz]];
+          th = ikChecked(g, p);
+          checkRegular(g, p, th, n, dth);
+          P[3 * m] = p[0]; P[3 * m + 1] = p[1]; P[3 * m + 2] = p[2];
+          T[3 * m] = th[0]; T[3 * m + 1] = th[1]; T[3 * m + 2] = th[2];
+          m++;
+        }
+      }
+    }
+    return {P: P, T: T, N: N};
+  }
+  // u, v, w of eq. 5.1: the largest x, y, z errors over the prepared grid at eps (rad)
+  function gridErrors(g, pts, eps) {
+    var e = [0, 0, 0, 0], th = [0, 0, 0], best = [-Infinity, -Infinity, -Infinity];
+    for (var m = 0; m < pts.N; m++) {
+      th[0] = pts.T[3 * m]; th[1] = pts.T[3 * m + 1]; th[2] = pts.T[3 * m + 2];
+      var x = pts.P[3 * m], y = pts.P[3 * m + 1], z = pts.P[3 * m + 2];
+      if (!errorFrom(g, x, y, z, th, eps, e)) {
+        fail("AssemblyError", "point " + list([x, y, z]) + ": a corner of the input box theta_0 +/- " + g6(eps) +
+             " rad cannot assemble with " + g.name);
+      }
+      if (e[0] > best[0]) { best[0] = e[0]; }
+      if (e[1] > best[1]) { best[1] = e[1]; }
+      if (e[2] > best[2]) { best[2] = e[2]; }
+    }
+    return best;
+  }
+
+  var AXES = ["x", "y", "z"];
+  // Level 2 with everything the explorer shows: eps_d, the roots, the setting axis, the
+  // notes and errorsAt(eps_rad) (cached) for the curves of Fig. 6-4.
+  function level2Full(G, box, accuracy, opts) {
+    opts = opts || {};
+    var g = geometry(G);
+    var targets = triple(accuracy, "accuracy targets", "dx, dy, dz");
+    if (Math.min.apply(null, targets) <= 0) {
+      fail("DesignError", "accuracy targets must be three positive numbers dx, dy, dz; got " + list(targets));
+    }
+    var grid = opts.grid === undefined || opts.grid === null ? GRID : opts.grid;
+    if (!Array.isArray(grid) || grid.length !== 3 || !grid.every(function (k) { return Number.isInteger(k) && k >= 2; })) {
+      fail("InputError", "grid must be three integers >= 2 like 80,80,40, got " + JSON.stringify(grid));
+    }
+    var iv = opts.eps_deg === undefined || opts.eps_deg === null ? EPS_INTERVAL_DEG : opts.eps_deg;
+    if (!Array.isArray(iv) || iv.length !== 2 || !iv.every(function (v) { return typeof v === "number" && isFinite(v); })) {
+      fail("InputError", "eps_deg must be two numbers [lo, hi], got " + JSON.stringify(iv));
+    }
+    var loDeg = iv[0], hiDeg = iv[1];
+    if (!(0.0 < loDeg && loDeg < hiDeg && hiDeg < 90.0)) {
+      fail("DesignError", "eps interval must satisfy 0 < eps_lo < eps_hi < 90 degrees; got " + list([loDeg, hiDeg]));
+    }
+    var center = opts.center === undefined || opts.center === null ? home(g) : opts.center;
+    var args = boxArgs(box, center);
+    var pts = prepareGrid(g, args[0], args[1], grid);
+    var cache = new Map();
+    function errorsAt(eps) {
+      if (!cache.has(eps)) { cache.set(eps, gridErrors(g, pts, eps)); }
+      return cache.get(eps);
+    }
+    var lo = loDeg * DEG, hi = hiDeg * DEG;
+    var eLo = errorsAt(lo), eHi = errorsAt(hi);
+    for (var i = 0; i < 3; i++) {
+      if (eLo[i] - targets[i] > 0.0) {
+        fail("DesignError", "the " + AXES[i] + " target " + g6(targets[i]) + " is not met at any eps in [" + g6(loDeg) + ", " +
+             g6(hiDeg) + "] deg: already at eps = " + g6(loDeg) + " deg the largest " + AXES[i] + " error over W_P is " + g6(eLo[i]));
+      }
+    }
+    var roots = [], notes = [];
+    for (var j = 0; j < 3; j++) {
+      if (eHi[j] - targets[j] <= 0.0) {
+        roots.push(null);
+        notes.push(AXES[j] + ": the target " + g6(targets[j]) + " holds at every eps up to " + g6(hiDeg) + " deg (largest " +
+                   AXES[j] + " error there " + g6(eHi[j]) + "): no root in the interval");
+        continue;
+      }
+      roots.push(brentq(function (e) { return errorsAt(e)[j] - targets[j]; }, lo, hi, 1e-12, 4 * EPS, 100));
+    }
+    var best = null, axis = null;
+    roots.forEach(function (x, k) { if (x !== null && (best === null || x < best)) { best = x; axis = k; } });
+    if (best === null) {
+      fail("DesignError", "every target holds at every eps in [" + g6(loDeg) + ", " + g6(hiDeg) + "] deg, so eps_d exceeds " +
+           g6(hiDeg) + " deg; widen the interval");
+    }
+    return {eps_d_deg: best * RAD, roots_deg: roots.map(function (x) { return x === null ? null : x * RAD; }),
+            axis: AXES[axis], notes: notes, points: pts.N, errorsAt: errorsAt, targets: targets};
+  }
+
+  // --- the public functions (the command line's quantities and JSON keys) --------------
+  function ik(G, P) {
+    var g = geometry(G);
+    P = triple(P, "point", "x, y, z");
+    var th = ikChecked(g, P);
+    return {theta_deg: th.map(function (t) { return t * RAD; })};
+  }
+  function fk(G, thetaDeg) {
+    var g = geometry(G);
+    var td = triple(thetaDeg, "theta_deg", "theta_11, theta_12, theta_13 in degrees");
+    var th = td.map(function (t) { return t * DEG; }), out = [0, 0, 0], aux = {};
+    var code = fkRad(g, th[0], th[1], th[2], out, aux);
+    if (code === 1) { fail("AssemblyError", "theta = " + degList(th) + " deg: the three sphere centres are collinear"); }
+    if (code === 2) {
+      fail("AssemblyError", "theta = " + degList(th) + " deg cannot assemble with " + g.name +
+           ": the legs' spheres do not meet (b is shorter than the circumradius of the centres by " + g6(aux.short) + ")");
+    }
+    return {point: out};
+  }
+  function workspace(G, box, center) {
+    var g = geometry(G);
+    var args = boxArgs(box, center === undefined || center === null ? home(g) : center);
+    var res = boxCheck(g, args[0], args[1], 21);
+    return {corners_inside: res.corners_inside, box_inside: res.box_inside, outside_point: res.outside_point};
+  }
+  function stiffness(G, P, k) {
+    var g = geometry(G);
+    P = triple(P, "point", "x, y, z");
+    k = checkK(k);
+    var th = ikChecked(g, P), n = new Float64Array(9), dth = [0, 0, 0];
+    var det = checkRegular(g, P, th, n, dth), out = [0, 0];
+    stiffnessFrom(n, dth, det, k, out);
+    return {stiffness_index: out[0], condition_index: out[1]};
+  }
+  function error(G, P, epsDeg) {
+    var g = geometry(G);
+    P = triple(P, "point", "x, y, z");
+    var eps = checkEpsDeg(epsDeg) * DEG;
+    var th = ikChecked(g, P), n = new Float64Array(9), dth = [0, 0, 0];
+    checkRegular(g, P, th, n, dth);
+    var e = [0, 0, 0, 0];
+    if (!errorFrom(g, P[0], P[1], P[2], th, eps, e)) {
+      fail("AssemblyError", "point " + list(P) + ": a corner of the input box theta_0 +/- " + g6(eps) + " rad cannot assemble with " + g.name);
+    }
+    return {dx: e[0], dy: e[1], dz: e[2], overall: e[3]};
+  }
+  function level2(G, box, accuracy, opts) {
+    var r = level2Full(G, box, accuracy, opts);
+    return {eps_d_deg: r.eps_d_deg, roots_deg: r.roots_deg};
+  }
+
+  // --- for the explorers: whole planes and sections, NaN where there is no value --------
+  // Distance from c (inside W) to the boundary of W along the unit direction d, by
+  // bisection (deltalib.accuracy.boundary_distance).
+  function boundaryDistance(g, c, d, iters) {
+    var lo = 0.0, hi = g.a + g.b + g.R + g.r;
+    for (var it = 0; it < (iters || 60); it++) {
+      var mid = 0.5 * (lo + hi);
+      if (inside(g, c[0] + mid * d[0], c[1] + mid * d[1], c[2] + mid * d[2])) { lo = mid; } else { hi = mid; }
+    }
+    return lo;
+  }
+  // half-width of the square grid covering the section z of W (plane_points' default),
+  // or 0 if (0, 0, z) is outside W
+  function planeHalfWidth(g, z) {
+    if (!inside(g, 0, 0, z)) { return 0.0; }
+    var best = 0.0;
+    for (var k = 0; k < 72; k++) {
+      var t = 5.0 * k * DEG;
+      best = Math.max(best, boundaryDistance(g, [0, 0, z], [Math.cos(t), Math.sin(t), 0.0], 40));
+    }
+    return 1.02 * best;
+  }
+  // a map over the n x n grid of the plane z: values[iy][ix] (plotly's heatmap rows are y)
+  // of "kappa", "log10kappa", "eta" (k) or "dx", "dy", "dz", "overall" (eps_rad).
+  function planeMap(G, z, n, which, param, halfWidth) {
+    var g = geometry(G);
+    var hw = halfWidth || planeHalfWidth(g, z);
+    if (!(hw > 0)) { return {x: [], y: [], z: [], valid: 0, halfWidth: 0}; }
+    var xs = Array.from(linspace(-hw, hw, n)), rows = [], valid = 0;
+    var th = [0, 0, 0], nn = new Float64Array(9), dth = [0, 0, 0], s = [0, 0], e = [0, 0, 0, 0];
+    var stiff = which === "kappa" || which === "log10kappa" || which === "eta";
+    var pick = {dx: 0, dy: 1, dz: 2, overall: 3}[which];
+    for (var iy = 0; iy < n; iy++) {
+      var row = new Array(n);
+      for (var ix = 0; ix < n; ix++) {
+        var x = xs[ix], y = xs[iy], v = null;
+        if (ikRad(g, x, y, z, th, null) === 0) {
+          var det = factors(g, x, y, z, th, nn, dth);
+          if (singular(g, det, dth, null) === 0) {
+            if (stiff) {
+              stiffnessFrom(nn, dth, det, param, s);
+              v = which === "eta" ? s[1] : (which === "kappa" ? s[0] : Math.log10(s[0]));
+            } else if (errorFrom(g, x, y, z, th, param, e)) {
+              v = Math.log10(e[pick]);
+            }
+          }
+        }
+        if (v !== null && isFinite(v)) { valid++; } else { v = null; }
+        row[ix] = v;
+      }
+      rows.push(row);
+    }
+    return {x: xs, y: xs.slice(), z: rows, valid: valid, halfWidth: hw};
+  }
+  // inside/outside of W on the plane z over [-hw, hw]^2: rows[iy][ix] = 1 inside, null outside
+  function section(G, z, n, hw) {
+    var g = geometry(G);
+    var xs = Array.from(linspace(-hw, hw, n)), rows = [];
+    for (var iy = 0; iy < n; iy++) {
+      var row = new Array(n);
+      for (var ix = 0; ix < n; ix++) { row[ix] = inside(g, xs[ix], xs[iy], z) ? 1 : null; }
+      rows.push(row);
+    }
+    return {x: xs, y: xs.slice(), z: rows};
+  }
+  // the robot's joints at P (deltalib.plots.robot_points): A, B, C per leg, theta (rad)
+  function robotPoints(G, P) {
+    var g = geometry(G);
+    P = triple(P, "point", "x, y, z");
+    var th = ikChecked(g, P), A = [], B = [], C = [];
+    for (var i = 0; i < 3; i++) {
+      A.push([g.R * COS[i], g.R * SIN[i], 0.0]);
+      B.push([A[i][0] + g.a * Math.cos(th[i]) * COS[i], A[i][1] + g.a * Math.cos(th[i]) * SIN[i], g.a * Math.sin(th[i])]);
+      C.push([P[0] + g.r * COS[i], P[1] + g.r * SIN[i], P[2]]);
+    }
+    return {A: A, B: B, C: C, P: P, theta: th, F: [[-SIN[0], COS[0], 0], [-SIN[1], COS[1], 0], [-SIN[2], COS[2], 0]]};
+  }
+
+  var api = {
+    ik: ik, fk: fk, workspace: workspace, stiffness: stiffness, error: error, level2: level2,
+    internal: {
+      geometry: geometry, home: home, level2Full: level2Full, planeMap: planeMap, section: section,
+      planeHalfWidth: planeHalfWidth, robotPoints: robotPoints, boxCheck: boxCheck, h: hLeg,
+      brentq: brentq, linspace: linspace, GRID: GRID, EPS_INTERVAL_DEG: EPS_INTERVAL_DEG
+    },
+    version: "1"
+  };
+  root.deltalib = api;
+  if (typeof module === "object" && module && module.exports) { module.exports = api; }
+})(typeof window !== "undefined" ? window : globalThis);
