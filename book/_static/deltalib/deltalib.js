@@ -444,15 +444,19 @@
 
   // The points of the prescribed workspace's grid, prepared for Algorithm 1 at any eps:
   // theta_0 of every point, each checked reachable and regular (as deltalib refuses).
+  // When the box is centred on y = 0 the robot's mirror symmetry in the plane y = 0 (leg 1
+  // in it, legs 2 and 3 mirror images) gives the errors of row ny-1-j from those of row j,
+  // so only the first ceil(ny/2) rows are kept (as deltalib's compiled path does).
   function prepareGrid(g, size, center, grid) {
     var ax = linspace(center[0] - size[0] / 2, center[0] + size[0] / 2, grid[0]);
     var ay = linspace(center[1] - size[1] / 2, center[1] + size[1] / 2, grid[1]);
     var az = linspace(center[2] - size[2] / 2, center[2] + size[2] / 2, grid[2]);
-    var N = grid[0] * grid[1] * grid[2];
+    var ny = center[1] === 0 ? Math.ceil(grid[1] / 2) : grid[1];
+    var N = grid[0] * ny * grid[2];
     var P = new Float64Array(3 * N), T = new Float64Array(3 * N);
-    var th = [0, 0, 0], n = new Float64Array(9), dth = [0, 0, 0], m = 0;
+    var th, n = new Float64Array(9), dth = [0, 0, 0], m = 0;
     for (var ix = 0; ix < grid[0]; ix++) {
-      for (var iy = 0; iy < grid[1]; iy++) {
+      for (var iy = 0; iy < ny; iy++) {
         for (var iz = 0; iz < grid[2]; iz++) {
           var p = [ax[ix], ay[iy], az[iz]];
           th = ikChecked(g, p);
@@ -463,7 +467,7 @@
         }
       }
     }
-    return {P: P, T: T, N: N};
+    return {P: P, T: T, N: N, total: grid[0] * grid[1] * grid[2]};
   }
   // u, v, w of eq. 5.1: the largest x, y, z errors over the prepared grid at eps (rad)
   function gridErrors(g, pts, eps) {
@@ -483,26 +487,16 @@
   }
 
   var AXES = ["x", "y", "z"];
-  // Level 2 with everything the explorer shows: eps_d, the roots, the setting axis, the
-  // notes and errorsAt(eps_rad) (cached) for the curves of Fig. 6-4.
-  function level2Full(G, box, accuracy, opts) {
+  // Level 2 in two steps, so that the explorer keeps the first while only the targets move:
+  // level2Prepare(G, box, {center, grid}) checks the geometry, the box and every grid point
+  // and returns errorsAt(eps_rad) (u, v, w of eq. 5.1, cached per eps);
+  // level2Solve(prep, accuracy, eps_deg) runs Brent's method on each axis.
+  function level2Prepare(G, box, opts) {
     opts = opts || {};
     var g = geometry(G);
-    var targets = triple(accuracy, "accuracy targets", "dx, dy, dz");
-    if (Math.min.apply(null, targets) <= 0) {
-      fail("DesignError", "accuracy targets must be three positive numbers dx, dy, dz; got " + list(targets));
-    }
     var grid = opts.grid === undefined || opts.grid === null ? GRID : opts.grid;
     if (!Array.isArray(grid) || grid.length !== 3 || !grid.every(function (k) { return Number.isInteger(k) && k >= 2; })) {
       fail("InputError", "grid must be three integers >= 2 like 80,80,40, got " + JSON.stringify(grid));
-    }
-    var iv = opts.eps_deg === undefined || opts.eps_deg === null ? EPS_INTERVAL_DEG : opts.eps_deg;
-    if (!Array.isArray(iv) || iv.length !== 2 || !iv.every(function (v) { return typeof v === "number" && isFinite(v); })) {
-      fail("InputError", "eps_deg must be two numbers [lo, hi], got " + JSON.stringify(iv));
-    }
-    var loDeg = iv[0], hiDeg = iv[1];
-    if (!(0.0 < loDeg && loDeg < hiDeg && hiDeg < 90.0)) {
-      fail("DesignError", "eps interval must satisfy 0 < eps_lo < eps_hi < 90 degrees; got " + list([loDeg, hiDeg]));
     }
     var center = opts.center === undefined || opts.center === null ? home(g) : opts.center;
     var args = boxArgs(box, center);
@@ -512,7 +506,22 @@
       if (!cache.has(eps)) { cache.set(eps, gridErrors(g, pts, eps)); }
       return cache.get(eps);
     }
-    var lo = loDeg * DEG, hi = hiDeg * DEG;
+    return {g: g, points: pts.total, evaluated: pts.N, grid: grid.slice(), errorsAt: errorsAt};
+  }
+  function level2Solve(prep, accuracy, epsDeg) {
+    var targets = triple(accuracy, "accuracy targets", "dx, dy, dz");
+    if (Math.min.apply(null, targets) <= 0) {
+      fail("DesignError", "accuracy targets must be three positive numbers dx, dy, dz; got " + list(targets));
+    }
+    var iv = epsDeg === undefined || epsDeg === null ? EPS_INTERVAL_DEG : epsDeg;
+    if (!Array.isArray(iv) || iv.length !== 2 || !iv.every(function (v) { return typeof v === "number" && isFinite(v); })) {
+      fail("InputError", "eps_deg must be two numbers [lo, hi], got " + JSON.stringify(iv));
+    }
+    var loDeg = iv[0], hiDeg = iv[1];
+    if (!(0.0 < loDeg && loDeg < hiDeg && hiDeg < 90.0)) {
+      fail("DesignError", "eps interval must satisfy 0 < eps_lo < eps_hi < 90 degrees; got " + list([loDeg, hiDeg]));
+    }
+    var errorsAt = prep.errorsAt, lo = loDeg * DEG, hi = hiDeg * DEG;
     var eLo = errorsAt(lo), eHi = errorsAt(hi);
     for (var i = 0; i < 3; i++) {
       if (eLo[i] - targets[i] > 0.0) {
@@ -537,7 +546,7 @@
            g6(hiDeg) + " deg; widen the interval");
     }
     return {eps_d_deg: best * RAD, roots_deg: roots.map(function (x) { return x === null ? null : x * RAD; }),
-            axis: AXES[axis], notes: notes, points: pts.N, errorsAt: errorsAt, targets: targets};
+            axis: AXES[axis], notes: notes, targets: targets};
   }
 
   // --- the public functions (the command line's quantities and JSON keys) --------------
@@ -587,7 +596,10 @@
     return {dx: e[0], dy: e[1], dz: e[2], overall: e[3]};
   }
   function level2(G, box, accuracy, opts) {
-    var r = level2Full(G, box, accuracy, opts);
+    opts = opts || {};
+    geometry(G);
+    triple(accuracy, "accuracy targets", "dx, dy, dz");   // deltalib checks the targets first
+    var r = level2Solve(level2Prepare(G, box, opts), accuracy, opts.eps_deg);
     return {eps_d_deg: r.eps_d_deg, roots_deg: r.roots_deg};
   }
 
@@ -672,7 +684,7 @@
   var api = {
     ik: ik, fk: fk, workspace: workspace, stiffness: stiffness, error: error, level2: level2,
     internal: {
-      geometry: geometry, home: home, level2Full: level2Full, planeMap: planeMap, section: section,
+      geometry: geometry, home: home, level2Prepare: level2Prepare, level2Solve: level2Solve, planeMap: planeMap, section: section,
       planeHalfWidth: planeHalfWidth, robotPoints: robotPoints, boxCheck: boxCheck, h: hLeg,
       brentq: brentq, linspace: linspace, GRID: GRID, EPS_INTERVAL_DEG: EPS_INTERVAL_DEG
     },

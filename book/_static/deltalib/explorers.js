@@ -1,0 +1,428 @@
+/* explorers.js: the book's live explorers, over window.deltalib (deltalib.js) and the
+ * plotly.js the book ships.  A classic script (it also runs from file://); it sets
+ * window.deltalibExplorers with mount(element) and mountAll().
+ *
+ * An explorer is an element of class "deltalib-explorer" with data-explorer = kinematics,
+ * stiffness, error or level2 (and optional data-config, JSON of default values).  mount()
+ * builds its controls (one labelled <input> per parameter, its name the parameter's, its
+ * value and unit shown beside it), a message line, a line saying which model and grid it
+ * uses, and one plotly graph.  Every input event schedules one redraw per animation frame
+ * (the latest values win); a redraw computes in the page and calls Plotly.react on the same
+ * graph div, with a fixed uirevision so that the camera, zoom and legend state stay.  A
+ * geometry that cannot assemble or a point outside the workspace is reported in the
+ * message line and nothing is drawn for it.
+ */
+(function (root) {
+  "use strict";
+  var D = root.deltalib, I = D && D.internal;
+  var CONFIG = {responsive: true, displaylogo: false};
+  var counter = 0;
+
+  function el(tag, attrs, text) {
+    var e = document.createElement(tag);
+    Object.keys(attrs || {}).forEach(function (k) { e.setAttribute(k, attrs[k]); });
+    if (text !== undefined) { e.textContent = text; }
+    return e;
+  }
+  function fmt(v, digits) { return Number(v).toFixed(digits); }
+  function decimals(step) { var s = String(step); return s.indexOf(".") < 0 ? 0 : s.length - s.indexOf(".") - 1; }
+  function G(v) { return {a: v.a, b: v.b, R: v.R, r: v.r}; }
+  function gKey(v) { return [v.a, v.b, v.R, v.r].join(","); }
+  function segments(pairs) {
+    var x = [], y = [], z = [];
+    pairs.forEach(function (pq) { [pq[0], pq[1], [null, null, null]].forEach(function (p) { x.push(p[0]); y.push(p[1]); z.push(p[2]); }); });
+    return {x: x, y: y, z: z};
+  }
+  function geometryOrMessage(v) {
+    try { I.geometry(G(v)); return null; } catch (e) { return e.message; }
+  }
+
+  // --- the shared frame: controls, message, model line, graph -------------------------
+  function Explorer(rootEl, spec) {
+    var self = this;
+    this.root = rootEl;
+    this.spec = spec;
+    this.values = {};
+    this.pending = false;
+    var id = "deltalib-x" + (++counter);
+    rootEl.removeAttribute("hidden");
+    rootEl.classList.add("deltalib-explorer-live");
+    var title = el("p", {"class": "deltalib-explorer-title"});
+    title.appendChild(el("strong", {}, spec.title));
+    rootEl.appendChild(title);
+    var form = el("form", {"class": "deltalib-controls", "aria-label": spec.title + " controls"});
+    form.addEventListener("submit", function (ev) { ev.preventDefault(); });
+    form.style.cssText = "display:flex;flex-wrap:wrap;gap:0.3em 1.2em;align-items:center;margin:0.4em 0;";
+    spec.controls.forEach(function (c) {
+      var cid = id + "-" + c.name;
+      if (c.options) {
+        var fs = el("fieldset", {"class": "deltalib-choice"});
+        fs.style.cssText = "border:none;padding:0;margin:0;display:flex;gap:0.6em;align-items:center;";
+        fs.appendChild(el("legend", {}, c.label));
+        fs.lastChild.style.cssText = "float:left;padding:0;margin-right:0.4em;font-size:95%;";
+        c.options.forEach(function (o, k) {
+          var oid = cid + "-" + k;
+          var inp = el("input", {type: "radio", name: c.name, id: oid, value: o[0]});
+          if (o[0] === c.value) { inp.checked = true; }
+          var lab = el("label", {"for": oid}, " " + o[1]);
+          var span = el("span");
+          span.appendChild(inp); span.appendChild(lab);
+          fs.appendChild(span);
+          inp.addEventListener("input", function () { self.read(); self.schedule(); });
+          inp.addEventListener("change", function () { self.read(); self.schedule(); });
+        });
+        form.appendChild(fs);
+        self.values[c.name] = c.value;
+        return;
+      }
+      var wrap = el("span", {"class": "deltalib-control"});
+      wrap.style.cssText = "display:inline-flex;align-items:center;gap:0.3em;";
+      var label = el("label", {"for": cid}, c.label);
+      var inp = el("input", {type: "range", name: c.name, id: cid, min: c.min, max: c.max, step: c.step,
+                             value: c.value, "aria-describedby": cid + "-out"});
+      inp.style.width = c.width || "8em";
+      var out = el("output", {"for": cid, id: cid + "-out"});
+      out.style.cssText = "min-width:5.5em;font-variant-numeric:tabular-nums;";
+      wrap.appendChild(label); wrap.appendChild(inp); wrap.appendChild(out);
+      form.appendChild(wrap);
+      c.output = out; c.input = inp;
+      inp.addEventListener("input", function () { self.read(); self.schedule(); });
+      inp.addEventListener("change", function () { self.read(); self.schedule(); });
+    });
+    rootEl.appendChild(form);
+    this.message = el("p", {"class": "deltalib-message", role: "status", "aria-live": "polite"});
+    this.message.style.cssText = "margin:0.2em 0;min-height:1.5em;";
+    rootEl.appendChild(this.message);
+    this.model = el("p", {"class": "deltalib-model"}, spec.model);
+    this.model.style.cssText = "margin:0.2em 0;font-size:90%;color:#555;";
+    rootEl.appendChild(this.model);
+    this.graph = el("div", {"class": "deltalib-explorer-graph", id: id + "-graph"});
+    this.graph.style.cssText = "width:100%;height:" + (spec.height || 520) + "px;";
+    rootEl.appendChild(this.graph);
+    this.read();
+    this.render();
+  }
+  Explorer.prototype.read = function () {
+    var self = this;
+    this.spec.controls.forEach(function (c) {
+      if (c.options) {
+        var on = self.root.querySelector("input[name='" + c.name + "']:checked");
+        self.values[c.name] = on ? on.value : c.value;
+      } else {
+        var v = parseFloat(c.input.value);
+        self.values[c.name] = v;
+        c.output.textContent = fmt(v, decimals(c.step)) + (c.unit ? " " + c.unit : "");
+      }
+    });
+  };
+  Explorer.prototype.schedule = function () {
+    var self = this;
+    if (this.pending) { return; }
+    this.pending = true;
+    (root.requestAnimationFrame || function (f) { return setTimeout(f, 16); })(function () {
+      self.pending = false;
+      self.render();
+    });
+  };
+  Explorer.prototype.say = function (text, bad) {
+    this.message.textContent = text;
+    this.message.style.color = bad ? "#b00020" : "";
+  };
+  Explorer.prototype.render = function () {
+    var t0 = (root.performance || Date).now(), fig;
+    try {
+      fig = this.spec.figure(this.values, this);
+    } catch (e) {
+      this.say(e.message, true);
+      fig = this.spec.empty(this.values, e.message);
+    }
+    var ms = (root.performance || Date).now() - t0;
+    if (fig.message !== undefined) { this.say(fig.message + (fig.timed ? " (computed in " + ms.toFixed(0) + " ms)" : ""), fig.bad); }
+    fig.layout.uirevision = "deltalib-explorer";
+    this.lastCompute = ms;
+    var self = this;
+    return root.Plotly.react(this.graph, fig.data, fig.layout, CONFIG).catch(function (e) {
+      self.say("the figure could not be drawn: " + e.message, true);
+    });
+  };
+
+  // --- kinematics: the robot and the section of W through P (chapter 2) -----------------
+  var ROBOT_STYLES = [["base", {color: "#444", width: 7}], ["proximal links a", {color: "#1f77b4", width: 9}],
+                      ["distal parallelograms b", {color: "#ff7f0e", width: 4}], ["platform r", {color: "#2ca02c", width: 7}]];
+  function robotData(v) {
+    var k = I.robotPoints(G(v), [v.x, v.y, v.z]), w = v.r / 3.0;
+    var A = k.A, B = k.B, C = k.C, F = k.F;
+    function off(p, i, s) { return [p[0] + s * w * F[i][0], p[1] + s * w * F[i][1], p[2]]; }
+    var base = [], prox = [], dist = [], ring = [], joints = [];
+    for (var i = 0; i < 3; i++) {
+      base.push([A[i], A[(i + 1) % 3]]);
+      base.push([off(A[i], i, -1), off(A[i], i, 1)]);
+      prox.push([A[i], B[i]]);
+      prox.push([off(B[i], i, -1), off(B[i], i, 1)]);
+      for (var s = -1; s <= 1; s += 2) { dist.push([off(B[i], i, s), off(C[i], i, s)]); ring.push(off(C[i], i, s)); }
+      joints.push(A[i], off(B[i], i, -1), off(B[i], i, 1), off(C[i], i, -1), off(C[i], i, 1));
+    }
+    var plat = [];
+    for (var j = 0; j < 6; j++) { plat.push([ring[j], ring[(j + 1) % 6]]); }
+    var out = [segments(base), segments(prox), segments(dist), segments(plat)];
+    out.push({x: joints.map(function (p) { return p[0]; }), y: joints.map(function (p) { return p[1]; }), z: joints.map(function (p) { return p[2]; })});
+    out.push({x: [v.x], y: [v.y], z: [v.z]});
+    return {traces: out, theta: k.theta};
+  }
+  function robotTraces(data) {
+    var t = ROBOT_STYLES.map(function (s, k) {
+      return {type: "scatter3d", mode: "lines", name: s[0], line: s[1], hoverinfo: "skip", x: data[k].x, y: data[k].y, z: data[k].z};
+    });
+    t.push({type: "scatter3d", mode: "markers", name: "joints", marker: {size: 3, color: "#222"}, hoverinfo: "skip", x: data[4].x, y: data[4].y, z: data[4].z});
+    t.push({type: "scatter3d", mode: "markers", name: "P", marker: {size: 6, color: "crimson"}, x: data[5].x, y: data[5].y, z: data[5].z,
+            hovertemplate: "P = (%{x:.3f}, %{y:.3f}, %{z:.3f})<extra></extra>"});
+    return t;
+  }
+  var EMPTY3 = {x: [], y: [], z: []};
+  function kinematicsSpec(cfg) {
+    var box = cfg.box || [40, 40, 30], boxCache = {};
+    var n = cfg.section_n || 81;
+    function scene(v) {
+      var reach = v.a + v.b, ext = Math.max(v.R, v.r) + v.a + 0.5 * v.b;
+      return {domain: {x: [0, 0.56], y: [0, 1]},
+              xaxis: {range: [-ext, ext], title: {text: "x"}}, yaxis: {range: [-ext, ext], title: {text: "y"}},
+              zaxis: {range: [reach + 5, -0.4 * reach], title: {text: "z (down)"}},
+              aspectmode: "manual", aspectratio: {x: 1, y: 1, z: (1.4 * reach + 5) / (2 * ext)},
+              camera: {eye: {x: 1.25, y: -1.25, z: -0.5}, up: {x: 0, y: 0, z: -1}}};
+    }
+    function layout(v, title) {
+      var ext = v.a + v.b;
+      return {title: {text: title, font: {size: 14}}, height: 540, margin: {l: 0, r: 10, t: 50, b: 40},
+              scene: scene(v), legend: {x: 0.0, y: 1.0},
+              xaxis: {domain: [0.64, 1.0], title: {text: "x"}, range: [-ext, ext]},
+              yaxis: {title: {text: "y"}, scaleanchor: "x", scaleratio: 1, range: [-ext, ext]},
+              showlegend: true};
+    }
+    function sectionTraces(v, hw) {
+      var sec = I.section(G(v), v.z, n, hw);
+      return [{type: "heatmap", x: sec.x, y: sec.y, z: sec.z, colorscale: [[0, "#9ecae1"], [1, "#9ecae1"]], showscale: false,
+               name: "section of W at z of P", showlegend: false, hoverinfo: "skip", xaxis: "x", yaxis: "y"}];
+    }
+    function boxSection(v, c) {
+      if (Math.abs(v.z - c[2]) > box[2] / 2) { return {x: [], y: []}; }
+      var x0 = c[0] - box[0] / 2, x1 = c[0] + box[0] / 2, y0 = c[1] - box[1] / 2, y1 = c[1] + box[1] / 2;
+      return {x: [x0, x1, x1, x0, x0], y: [y0, y0, y1, y1, y0]};
+    }
+    return {
+      title: "Kinematics explorer: the robot, theta and the section of W through P",
+      model: "Closed-form inverse kinematics (the root with the smaller |theta|) and the robot drawn at P; right: " +
+             "the section of W at the height of P on an " + n + " x " + n + " grid, with the case study's " +
+             box.join(" x ") + " box about home. The box test: its eight corners (eq. 2.41) and the whole box " +
+             "(21 x 21 x 21 grid refined by gradient ascent).",
+      height: 540,
+      controls: [
+        {name: "a", label: "a", unit: "cm", min: 5, max: 45, step: 0.5, value: cfg.a},
+        {name: "b", label: "b", unit: "cm", min: 40, max: 95, step: 0.5, value: cfg.b},
+        {name: "R", label: "R", unit: "cm", min: 5, max: 30, step: 0.25, value: cfg.R},
+        {name: "r", label: "r", unit: "cm", min: 2, max: 15, step: 0.25, value: cfg.r},
+        {name: "x", label: "x", unit: "cm", min: -60, max: 60, step: 0.5, value: cfg.x},
+        {name: "y", label: "y", unit: "cm", min: -60, max: 60, step: 0.5, value: cfg.y},
+        {name: "z", label: "z", unit: "cm", min: 0, max: 140, step: 0.1, value: cfg.z}
+      ],
+      empty: function (v, why) {
+        var t = robotTraces([EMPTY3, EMPTY3, EMPTY3, EMPTY3, EMPTY3, EMPTY3]);
+        t.push({type: "heatmap", x: [], y: [], z: [], showscale: false, xaxis: "x", yaxis: "y"});
+        t.push({type: "scatter", x: [], y: [], mode: "lines", name: "box section", xaxis: "x", yaxis: "y"});
+        t.push({type: "scatter", x: [], y: [], mode: "markers", name: "P (section)", xaxis: "x", yaxis: "y"});
+        return {data: t, layout: layout(v.a + v.b > 0 ? v : {a: 30, b: 70, R: 20, r: 10}, "nothing to draw: " + why)};
+      },
+      figure: function (v) {
+        var bad = geometryOrMessage(v);
+        if (bad) { throw new Error(bad); }
+        var g = I.geometry(G(v)), home = I.home(g), key = gKey(v);
+        if (!boxCache[key]) { boxCache = {}; boxCache[key] = I.boxCheck(g, box, home, 21); }
+        var chk = boxCache[key];
+        var fits = "the " + box.join(" x ") + " box about home: eight corners inside W " + (chk.corners_inside ? "yes" : "no") +
+                   ", whole box inside W " + (chk.box_inside ? "yes" : "no");
+        var hw = v.a + v.b, traces, msg, bad2 = false, theta = null;
+        try {
+          var rd = robotData(v);
+          traces = robotTraces(rd.traces);
+          theta = rd.theta;
+        } catch (e) {
+          traces = robotTraces([EMPTY3, EMPTY3, EMPTY3, EMPTY3, EMPTY3, EMPTY3]);
+          msg = e.message; bad2 = true;
+        }
+        traces = traces.concat(sectionTraces(v, hw));
+        var bs = boxSection(v, home);
+        traces.push({type: "scatter", x: bs.x, y: bs.y, mode: "lines", name: "box section", line: {color: "crimson", width: 2},
+                     xaxis: "x", yaxis: "y", hoverinfo: "skip"});
+        traces.push({type: "scatter", x: [v.x], y: [v.y], mode: "markers", name: "P (section)", xaxis: "x", yaxis: "y",
+                     marker: {size: 9, color: theta ? "crimson" : "black", symbol: theta ? "circle" : "x"},
+                     hovertemplate: "P = (%{x:.2f}, %{y:.2f})<extra></extra>"});
+        if (theta) {
+          msg = "theta = (" + theta.map(function (t) { return (t * 180 / Math.PI).toFixed(3); }).join(", ") + ") deg; home z = " +
+                home[2].toFixed(3) + " cm; " + fits;
+        } else {
+          msg = msg + " Nothing is drawn for it; " + fits;
+        }
+        var title = "P = (" + v.x.toFixed(2) + ", " + v.y.toFixed(2) + ", " + v.z.toFixed(2) + ") cm; G = (" +
+                    [v.a, v.b, v.R, v.r].join(", ") + ") cm";
+        return {data: traces, layout: layout(v, title), message: msg, bad: bad2};
+      }
+    };
+  }
+
+  // --- maps on a plane z = const (chapters 3 and 4) --------------------------------------
+  function mapSpec(cfg, kind) {
+    var n = cfg.n || 100;
+    var stiff = kind === "stiffness";
+    var controls = [
+      {name: "a", label: "a", unit: "cm", min: 5, max: 45, step: 0.5, value: cfg.a},
+      {name: "b", label: "b", unit: "cm", min: 40, max: 95, step: 0.5, value: cfg.b},
+      {name: "R", label: "R", unit: "cm", min: 5, max: 30, step: 0.25, value: cfg.R},
+      {name: "r", label: "r", unit: "cm", min: 2, max: 15, step: 0.25, value: cfg.r},
+      {name: "z", label: "plane z", unit: "cm", min: 10, max: 130, step: 0.5, value: cfg.z}
+    ];
+    if (stiff) {
+      controls.push({name: "k", label: "k", unit: "(force unit)/rad", min: 0.1, max: 10, step: 0.1, value: cfg.k || 1});
+      controls.push({name: "map", label: "map", value: cfg.map || "log10kappa",
+                     options: [["log10kappa", "log10 kappa_s"], ["kappa", "kappa_s"], ["eta", "eta_s"]]});
+    } else {
+      controls.push({name: "eps_deg", label: "eps", unit: "deg", min: 0.001, max: 1, step: 0.001, value: cfg.eps_deg, width: "10em"});
+      controls.push({name: "map", label: "error", value: cfg.map || "overall",
+                     options: [["overall", "overall"], ["dx", "dx"], ["dy", "dy"], ["dz", "dz"]]});
+    }
+    var labels = {log10kappa: "log10 kappa_s (cm^2/k)", kappa: "kappa_s (cm^2/k)", eta: "eta_s",
+                  overall: "log10 overall error (cm)", dx: "log10 dx (cm)", dy: "log10 dy (cm)", dz: "log10 dz (cm)"};
+    function layout(title) {
+      return {title: {text: title, font: {size: 14}}, height: 540, margin: {l: 60, r: 20, t: 60, b: 50},
+              xaxis: {title: {text: "x (cm)"}}, yaxis: {title: {text: "y (cm)"}, scaleanchor: "x", scaleratio: 1}};
+    }
+    return {
+      title: stiff ? "Stiffness explorer: kappa_s and eta_s on a plane z" : "Error explorer: the maximum errors on a plane z",
+      model: (stiff ? "Jacobian stiffness model K = k (J J^T)^-1 (section 3.2), stiffness index kappa_s = 1/sigma_min, " +
+                      "condition index eta_s = sigma_min/sigma_max"
+                    : "Geometric model (Algorithm 1: forward kinematics at the eight corners of theta_0 +/- eps), " +
+                      "drawn as log10") +
+             ", on a " + n + " x " + n + " grid over the section of W; the chapter's figures use 224 x 224 = 50,176 points.",
+      height: 540,
+      controls: controls,
+      empty: function (v, why) {
+        return {data: [{type: "heatmap", x: [], y: [], z: [], colorscale: "Viridis"}], layout: layout("nothing to draw: " + why)};
+      },
+      figure: function (v) {
+        var bad = geometryOrMessage(v);
+        if (bad) { throw new Error(bad); }
+        var which = v.map, param = stiff ? v.k : v.eps_deg * Math.PI / 180;
+        var m = I.planeMap(G(v), v.z, n, which, param);
+        if (!m.x.length) {
+          throw new Error("the plane z = " + v.z.toFixed(1) + " cm does not meet the workspace of G = (" +
+                          [v.a, v.b, v.R, v.r].join(", ") + ") on the z axis");
+        }
+        var trace = {type: "heatmap", x: m.x, y: m.y, z: m.z, colorscale: "Viridis",
+                     zmin: which === "eta" ? 0 : undefined, zmax: which === "eta" ? 1 : undefined,
+                     colorbar: {title: {text: labels[which], side: "right"}},
+                     hovertemplate: "x=%{x:.2f}<br>y=%{y:.2f}<br>" + labels[which] + "=%{z:.5g}<extra></extra>"};
+        var what = stiff ? labels[which] + " (k = " + v.k.toFixed(1) + ")" : labels[which] + " at eps = " + v.eps_deg.toFixed(3) + " deg";
+        var title = what + " on z = " + v.z.toFixed(1) + " cm for G = (" + [v.a, v.b, v.R, v.r].join(", ") + ") cm";
+        var msg = m.valid.toLocaleString("en") + " of " + (n * n).toLocaleString("en") + " points have a value " +
+                  "(blank: outside W, singular" + (stiff ? "" : ", or a corner that cannot assemble") + ")";
+        return {data: [trace], layout: layout(title), message: msg, timed: true};
+      }
+    };
+  }
+
+  // --- Level 2: the error curves and eps_d (chapter 5) ----------------------------------
+  function level2Spec(cfg) {
+    var grid = cfg.grid || [20, 20, 10], thesis = cfg.thesis_grid || [80, 80, 40], interval = cfg.eps_deg || [0.001, 0.5];
+    var samples = cfg.samples || 21, memo = {key: null, prep: null, curves: null};
+    var eps = [];
+    for (var i = 0; i < samples; i++) { eps.push(interval[0] + i * (interval[1] - interval[0]) / (samples - 1)); }
+    function layout(title, epsd) {
+      var lay = {title: {text: title, font: {size: 14}}, height: 460, margin: {l: 60, r: 20, t: 60, b: 50},
+                 xaxis: {title: {text: "actuator error eps (deg)"}, range: [0, interval[1]]},
+                 yaxis: {title: {text: "f_i(eps) = largest error - target (cm)"}},
+                 shapes: [{type: "line", xref: "paper", x0: 0, x1: 1, y0: 0, y1: 0, line: {color: "grey", width: 1}}]};
+      if (epsd !== null && epsd !== undefined) {
+        lay.shapes.push({type: "line", yref: "paper", x0: epsd, x1: epsd, y0: 0, y1: 1, line: {color: "crimson", dash: "dash"}});
+        lay.annotations = [{x: epsd, yref: "paper", y: 1, text: "eps_d = " + epsd.toFixed(4) + " deg", showarrow: false,
+                            xanchor: "left", yanchor: "bottom", font: {color: "crimson"}}];
+      }
+      return lay;
+    }
+    return {
+      title: "Level 2 explorer: the error curves f_i(eps) and eps_d",
+      model: "Geometric model, " + grid.join(" x ") + " grid of W_P (the box about home); the chapter's figure uses the " +
+             "thesis's " + thesis.join(" x ") + ". eps_d by Brent's method (as deltalib level2) on [" + interval.join(", ") +
+             "] deg; the curves sample " + samples + " values of eps.",
+      height: 460,
+      controls: [
+        {name: "a", label: "a", unit: "cm", min: 5, max: 45, step: 0.01, value: cfg.a},
+        {name: "b", label: "b", unit: "cm", min: 55, max: 95, step: 0.01, value: cfg.b},
+        {name: "R", label: "R", unit: "cm", min: 10, max: 20, step: 0.01, value: cfg.R},
+        {name: "r", label: "r", unit: "cm", min: 5, max: 10, step: 0.01, value: cfg.r},
+        {name: "LX", label: "box LX", unit: "cm", min: 2, max: 60, step: 1, value: cfg.box[0]},
+        {name: "LY", label: "LY", unit: "cm", min: 2, max: 60, step: 1, value: cfg.box[1]},
+        {name: "LZ", label: "LZ", unit: "cm", min: 2, max: 60, step: 1, value: cfg.box[2]},
+        {name: "dx", label: "target dx", unit: "cm", min: 0.01, max: 0.5, step: 0.005, value: cfg.targets[0]},
+        {name: "dy", label: "dy", unit: "cm", min: 0.01, max: 0.5, step: 0.005, value: cfg.targets[1]},
+        {name: "dz", label: "dz", unit: "cm", min: 0.01, max: 0.5, step: 0.005, value: cfg.targets[2]}
+      ],
+      empty: function (v, why) {
+        return {data: [0, 1, 2].map(function (i) { return {type: "scatter", x: [], y: [], mode: "lines", name: "f_" + (i + 1)}; })
+                  .concat([{type: "scatter", x: [], y: [], mode: "markers", name: "roots"}]),
+                layout: layout("nothing to draw: " + why, null)};
+      },
+      figure: function (v) {
+        var bad = geometryOrMessage(v);
+        if (bad) { throw new Error(bad); }
+        var box = [v.LX, v.LY, v.LZ], key = gKey(v) + "|" + box.join(",");
+        if (memo.key !== key) {
+          memo.key = null;
+          memo.prep = I.level2Prepare(G(v), box, {grid: grid});
+          memo.curves = eps.map(function (e) { return memo.prep.errorsAt(e * Math.PI / 180); });
+          memo.key = key;
+        }
+        var targets = [v.dx, v.dy, v.dz], names = ["f_1 (x)", "f_2 (y)", "f_3 (z)"];
+        var traces = names.map(function (nm, i) {
+          return {type: "scatter", x: eps, y: memo.curves.map(function (c) { return c[i] - targets[i]; }), mode: "lines", name: nm};
+        });
+        var res = null, msg, isBad = false;
+        try {
+          res = I.level2Solve(memo.prep, targets, interval);
+          msg = "eps_d = " + res.eps_d_deg.toFixed(5) + " deg (set by the " + res.axis + " axis); roots of f_x, f_y, f_z: " +
+                res.roots_deg.map(function (x) { return x === null ? "none" : x.toFixed(5); }).join(", ") + " deg" +
+                (res.notes.length ? "; " + res.notes.join("; ") : "");
+        } catch (e) { msg = "no eps_d: " + e.message; isBad = true; }
+        var rx = res ? res.roots_deg.filter(function (x) { return x !== null; }) : [];
+        traces.push({type: "scatter", x: rx, y: rx.map(function () { return 0; }), mode: "markers", name: "roots",
+                     marker: {size: 9, color: "black"}});
+        var title = "f_i(eps) over the " + box.join(" x ") + " cm box for G = (" + [v.a, v.b, v.R, v.r].join(", ") + ") cm";
+        return {data: traces, layout: layout(title, res ? res.eps_d_deg : null), message: msg, bad: isBad, timed: true};
+      }
+    };
+  }
+
+  var SPECS = {kinematics: kinematicsSpec, stiffness: function (c) { return mapSpec(c, "stiffness"); },
+               error: function (c) { return mapSpec(c, "error"); }, level2: level2Spec};
+  var DEFAULTS = {
+    kinematics: {a: 30, b: 70, R: 20, r: 10, x: 12, y: -8, z: 63.4},
+    stiffness: {a: 30, b: 70, R: 20, r: 10, z: 67, k: 1, n: 100},
+    error: {a: 30, b: 70, R: 20, r: 10, z: 67, eps_deg: 0.062, n: 100},
+    level2: {a: 39.9863, b: 79.9235, R: 10.0166, r: 9.9834, box: [40, 40, 30], targets: [0.175, 0.175, 0.2], grid: [20, 20, 10]}
+  };
+
+  function mount(elm) {
+    if (elm.__deltalibExplorer) { return elm.__deltalibExplorer; }
+    var kind = elm.getAttribute("data-explorer");
+    if (!SPECS[kind]) { throw new Error("unknown explorer " + JSON.stringify(kind)); }
+    var cfg = {}, given = {};
+    try { given = JSON.parse(elm.getAttribute("data-config") || "{}"); } catch (e) { given = {}; }
+    Object.keys(DEFAULTS[kind]).forEach(function (k) { cfg[k] = DEFAULTS[kind][k]; });
+    Object.keys(given).forEach(function (k) { cfg[k] = given[k]; });
+    var ex = new Explorer(elm, SPECS[kind](cfg));
+    elm.__deltalibExplorer = ex;
+    return ex;
+  }
+  function mountAll() {
+    var all = document.querySelectorAll(".deltalib-explorer[data-explorer]");
+    return Array.prototype.map.call(all, mount);
+  }
+  root.deltalibExplorers = {mount: mount, mountAll: mountAll, specs: SPECS, defaults: DEFAULTS};
+})(window);

@@ -1,0 +1,161 @@
+"""The book's live explorers, computed in the reader's browser with no kernel.
+
+One function per explorer; each returns an IPython display object whose HTML is the
+explorer's root element (class ``deltalib-explorer``, ``data-explorer`` naming the kind,
+``data-config`` its defaults as JSON) and a small loader script.  The loader finds the
+book's ``_static`` folder from Sphinx's own ``documentation_options.js`` tag (so it works at
+any page depth, over http and from ``file://``), loads the vendored plotly.js (shared with
+:func:`deltalib.plots.show`), then ``_static/deltalib/deltalib.js`` (the JavaScript port of
+the core) and ``_static/deltalib/explorers.js`` (the explorers' interface), all as classic
+scripts, and mounts every explorer of the page.  The root stays hidden until then, so
+with JavaScript disabled the page shows the chapter's static figures and a note instead.
+
+* :func:`kinematics` (chapter 2): a, b, R, r and P = (x, y, z); the robot, theta, the section
+  of W through P and whether the case study's box fits.
+* :func:`stiffness` (chapter 3): kappa_s or eta_s on a plane z, over a, b, R, r, z and k.
+* :func:`error` (chapter 4): the geometric model's errors on a plane z, over a, b, R, r, z, eps.
+* :func:`level2` (chapter 5): the error curves f_i(eps) and eps_d over G, the box and targets.
+
+Lengths in cm (the case study's unit), angles in degrees.  Outside the book (JupyterLab)
+the ``_static`` folder does not exist: the output then says that the explorer lives in the
+built book.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+
+from .. import casestudy
+
+__all__ = ["kinematics", "stiffness", "error", "level2", "explorer_html"]
+
+_KINDS = ("kinematics", "stiffness", "error", "level2")
+
+# Loads plotly.js (once per page, the same promise as deltalib.plots.show uses), then the
+# port and the explorers, then mounts every explorer of the page.  %(fallback)s is the
+# _static folder relative to a chapter page, for pages without Sphinx's script tag.
+_LOADER_JS = r"""
+(function () {
+  function base() {
+    var opts = document.querySelector('script[src*="documentation_options.js"]');
+    if (opts) { return opts.src.replace(/documentation_options\.js(\?.*)?$/, ""); }
+    var root = document.documentElement.getAttribute("data-content_root");
+    if (root !== null) { return root + "_static/"; }
+    return %(fallback)s;
+  }
+  function load(src, hideAmd) {
+    return new Promise(function (resolve, reject) {
+      var amd = (hideAmd && typeof window.define === "function") ? window.define.amd : undefined;
+      if (amd) { window.define.amd = undefined; }
+      var s = document.createElement("script");
+      s.src = src;
+      s.onload = function () { if (amd) { window.define.amd = amd; } resolve(); };
+      s.onerror = function () { if (amd) { window.define.amd = amd; } reject(new Error("cannot load " + src)); };
+      document.head.appendChild(s);
+    });
+  }
+  var b = base();
+  if (!window.Plotly && !window.__deltalibPlotly) { window.__deltalibPlotly = load(b + "vendor/plotly.min.js", true); }
+  if (!window.__deltalibExplorersLoad) {
+    window.__deltalibExplorersLoad = Promise.resolve(window.Plotly ? null : window.__deltalibPlotly)
+      .then(function () { return window.deltalib ? null : load(b + "deltalib/deltalib.js", true); })
+      .then(function () { return window.deltalibExplorers ? null : load(b + "deltalib/explorers.js", true); });
+  }
+  window.__deltalibExplorersLoad.then(function () {
+    var el = document.getElementById(%(id)s);
+    if (el) { window.deltalibExplorers.mount(el); }
+  }, function (err) {
+    var el = document.getElementById(%(id)s);
+    if (el) { el.removeAttribute("hidden"); el.textContent = "The live explorer could not load (" + err.message + "); it runs in the built book."; }
+  });
+})();
+"""
+
+_NOSCRIPT = ("<noscript><p><em>The live {kind} explorer needs JavaScript; the figures above are "
+             "its static counterpart.</em></p></noscript>")
+
+
+class _ExplorerHTML:
+    """An IPython display object: the explorer's HTML (text/html) and a short text/plain."""
+
+    def __init__(self, kind: str, markup: str):
+        self.kind, self.markup = kind, markup
+
+    def _repr_mimebundle_(self, include=None, exclude=None):
+        return {"text/html": self.markup,
+                "text/plain": f"<deltalib {self.kind} explorer: runs in the built book's pages>"}
+
+    def __html__(self):  # noqa: D105 (for templating engines)
+        return self.markup
+
+
+def explorer_html(kind: str, config: dict | None = None, *, static: str = "../_static/") -> str:
+    """The markup of one explorer: its root element and the loader script.
+
+    ``kind``: one of ``kinematics, stiffness, error, level2``; ``config``: defaults for its
+    controls (JSON-ready; see ``DEFAULTS`` in ``explorers.js``); ``static``: the book's
+    ``_static`` folder relative to the page, used only where Sphinx's script tag is missing.
+    """
+    if kind not in _KINDS:
+        raise ValueError(f"explorer kind {kind!r}: choose one of {', '.join(_KINDS)}")
+    cfg = json.dumps(config or {}, sort_keys=True)
+    # deterministic id: the same notebook gives the same page
+    import hashlib
+
+    ident = f"deltalib-explorer-{kind}-{hashlib.sha1(cfg.encode()).hexdigest()[:8]}"
+    js = _LOADER_JS % {"id": json.dumps(ident), "fallback": json.dumps(static)}
+    return (f'<div id="{ident}" class="deltalib-explorer" data-explorer="{kind}" '
+            f'data-config="{html.escape(cfg, quote=True)}" hidden></div>\n'
+            f"{_NOSCRIPT.format(kind=kind)}\n"
+            f'<script type="text/javascript">{js}</script>')
+
+
+def _lengths(**values) -> dict:
+    out = {}
+    for name, v in values.items():
+        v = float(v)
+        if not v == v or v in (float("inf"), float("-inf")):
+            raise ValueError(f"{name}={v!r} must be finite")
+        out[name] = v
+    return out
+
+
+def kinematics(a: float = 30.0, b: float = 70.0, R: float = 20.0, r: float = 10.0, *,
+               point=(12.0, -8.0, 63.4), box=casestudy.BOX):
+    """The kinematics explorer (chapter 2): geometry (cm), end-effector position ``point``
+    (cm) and the case study's ``box`` (cm) whose fit about home is reported."""
+    cfg = _lengths(a=a, b=b, R=R, r=r, x=point[0], y=point[1], z=point[2])
+    cfg["box"] = [float(v) for v in box]
+    return _ExplorerHTML("kinematics", explorer_html("kinematics", cfg))
+
+
+def stiffness(a: float = 30.0, b: float = 70.0, R: float = 20.0, r: float = 10.0, *,
+              z: float = 67.0, k: float = 1.0, n: int = 100):
+    """The stiffness explorer (chapter 3): kappa_s, log10 kappa_s or eta_s on the plane z
+    (cm) on an n x n grid (at least 100 x 100 by default), actuator stiffness k."""
+    cfg = _lengths(a=a, b=b, R=R, r=r, z=z, k=k)
+    cfg["n"] = int(n)
+    return _ExplorerHTML("stiffness", explorer_html("stiffness", cfg))
+
+
+def error(a: float = 30.0, b: float = 70.0, R: float = 20.0, r: float = 10.0, *,
+          z: float = 67.0, eps_deg: float = 0.062, n: int = 100):
+    """The error explorer (chapter 4): the geometric model's dx, dy, dz or overall error
+    (log10) on the plane z (cm) for an actuator error eps_deg (degrees), n x n points."""
+    cfg = _lengths(a=a, b=b, R=R, r=r, z=z, eps_deg=eps_deg)
+    cfg["n"] = int(n)
+    return _ExplorerHTML("error", explorer_html("error", cfg))
+
+
+def level2(geometry=None, *, box=casestudy.BOX, targets=casestudy.TARGETS, grid=(20, 20, 10),
+           eps_deg=casestudy.EPS_INTERVAL_DEG):
+    """The Level 2 explorer (chapter 5): f_i(eps) and eps_d for a geometry (default the
+    thesis's selected G*), the box (cm), the targets (cm) on a coarse grid (default
+    20 x 20 x 10; the chapter's figure uses the thesis's 80 x 80 x 40)."""
+    a, b, R, r = casestudy.SELECTED if geometry is None else (geometry.a, geometry.b, geometry.R, geometry.r)
+    cfg = _lengths(a=a, b=b, R=R, r=r)
+    cfg.update(box=[float(v) for v in box], targets=[float(v) for v in targets],
+               grid=[int(v) for v in grid], eps_deg=[float(v) for v in eps_deg],
+               thesis_grid=list(casestudy.GRID))
+    return _ExplorerHTML("level2", explorer_html("level2", cfg))
