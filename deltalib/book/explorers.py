@@ -5,8 +5,8 @@ explorer's root element (class ``deltalib-explorer``, ``data-explorer`` naming t
 ``data-config`` its defaults as JSON) and a small loader script.  The loader finds the
 book's ``_static`` folder from Sphinx's own ``documentation_options.js`` tag (so it works at
 any page depth, over http and from ``file://``), loads the vendored plotly.js (shared with
-:func:`deltalib.plots.show`), then ``_static/deltalib/deltalib.js`` (the JavaScript port of
-the core) and ``_static/deltalib/explorers.js`` (the explorers' interface), all as classic
+:func:`deltalib.plots.show`), then ``_static/explorers/deltalib.js`` (the JavaScript port of
+the core) and ``_static/explorers/explorers.js`` (the explorers' interface), all as classic
 scripts, and mounts every explorer of the page.  The root stays hidden until then, so
 with JavaScript disabled the page shows the chapter's static figures and a note instead.
 
@@ -15,6 +15,9 @@ with JavaScript disabled the page shows the chapter's static figures and a note 
 * :func:`stiffness` (chapter 3): kappa_s or eta_s on a plane z, over a, b, R, r, z and k.
 * :func:`error` (chapter 4): the geometric model's errors on a plane z, over a, b, R, r, z, eps.
 * :func:`level2` (chapter 5): the error curves f_i(eps) and eps_d over G, the box and targets.
+
+(The folder is ``book/_static/explorers``, not ``book/_static/deltalib``: Sphinx applies the
+book's ``exclude_patterns``, among them ``deltalib/**``, to the static files it copies.)
 
 Lengths in cm (the case study's unit), angles in degrees.  Outside the book (JupyterLab)
 the ``_static`` folder does not exist: the output then says that the explorer lives in the
@@ -59,8 +62,8 @@ _LOADER_JS = r"""
   if (!window.Plotly && !window.__deltalibPlotly) { window.__deltalibPlotly = load(b + "vendor/plotly.min.js", true); }
   if (!window.__deltalibExplorersLoad) {
     window.__deltalibExplorersLoad = Promise.resolve(window.Plotly ? null : window.__deltalibPlotly)
-      .then(function () { return window.deltalib ? null : load(b + "deltalib/deltalib.js", true); })
-      .then(function () { return window.deltalibExplorers ? null : load(b + "deltalib/explorers.js", true); });
+      .then(function () { return window.deltalib ? null : load(b + "explorers/deltalib.js", true); })
+      .then(function () { return window.deltalibExplorers ? null : load(b + "explorers/explorers.js", true); });
   }
   window.__deltalibExplorersLoad.then(function () {
     var el = document.getElementById(%(id)s);

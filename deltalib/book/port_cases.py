@@ -1,4 +1,4 @@
-"""Random cases that hold the book's JavaScript port (``book/_static/deltalib/deltalib.js``)
+"""Random cases that hold the book's JavaScript port (``book/_static/explorers/deltalib.js``)
 to deltalib.
 
 :func:`generate` draws random geometries, points, actuated angles, actuator errors,

@@ -1,0 +1,339 @@
+"""Browser test of the book's live explorers and of the JavaScript port behind them.
+
+Needs the built book (``_build/html``) and Debian's Chromium, like ``test_book.py``; run
+``pytest tests/browser`` after the book build.  Each chapter page with an explorer is
+opened over http (a local server) and from ``file://``, offline (any request to another
+host fails the test), and:
+
+* the port ``window.deltalib`` answers every case of :func:`deltalib.book.port_cases.generate`
+  (>= 1,000 random cases with deltalib's answers and refusals) as deltalib does, to the
+  tolerances of :func:`deltalib.book.port_cases.agree` (1e-9 relative for ik, fk and
+  stiffness, the workspace booleans equal outside a documented near-boundary band, 1e-6
+  for error and level2), and refuses what deltalib refuses;
+* every control of every explorer is driven, by value changes and by the keyboard, and
+  each change must change the figure; rapid input is coalesced into one redraw with the
+  latest value; no update creates a WebGL context; a zoom survives an update; geometries
+  that cannot assemble and points outside W are reported in the message line with nothing
+  drawn for them; no console or page error;
+* the latency from a control's ``input`` event to plotly's ``plotly_afterplot`` is
+  measured and printed; its median must be at most 50 ms for the kinematics explorer and
+  150 ms for the maps (100 x 100 points) and Level 2 (20 x 20 x 10 grid).
+* with JavaScript disabled the explorers stay hidden behind a note and the page keeps its
+  figures' markup.
+"""
+
+from __future__ import annotations
+
+import functools
+import http.server
+import os
+import shutil
+import statistics
+import tempfile
+import threading
+from pathlib import Path
+from urllib.parse import urlsplit
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+HTML = ROOT / "_build" / "html"
+CHROMIUM = os.environ.get("DELTALIB_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                 "--allow-file-access-from-files"]
+LOCAL_HOSTS = {"127.0.0.1", "localhost", "::1", "[::1]"}
+TIMEOUT_MS = 60_000
+
+#: Chapter page -> its explorer and the latency target (median, ms) of item 5.
+EXPLORERS = {
+    "notebooks/01_kinematics": ("kinematics", 50.0),
+    "notebooks/02_stiffness": ("stiffness", 150.0),
+    "notebooks/03_error_models": ("error", 150.0),
+    "notebooks/05_level2": ("level2", 150.0),
+}
+LATENCIES: dict[str, list[float]] = {}
+
+# Counts canvases that get a WebGL context (installed before any page script).
+_COUNT_WEBGL = """(() => {
+  const orig = HTMLCanvasElement.prototype.getContext;
+  window.__webglCanvases = 0;
+  HTMLCanvasElement.prototype.getContext = function (type, ...rest) {
+    const ctx = orig.call(this, type, ...rest);
+    if (ctx && /webgl/.test(String(type)) && !this.__deltalibCounted) { this.__deltalibCounted = true; window.__webglCanvases++; }
+    return ctx;
+  };
+})();"""
+
+# What the explorer's figure shows: its data and title (plotly keeps them on the graph div).
+_STATE = """(gd) => JSON.stringify([gd.data, (gd.layout.title || {}).text || gd.layout.title,
+                                     gd.layout.shapes || [], gd.layout.annotations || []])"""
+
+# Change one control and time input -> plotly_afterplot.
+_DRIVE = """async ([sel, name, value, radio]) => {
+  const root = document.querySelector(sel);
+  const gd = root.querySelector('.deltalib-explorer-graph');
+  const state = """ + _STATE + """;
+  const input = radio ? root.querySelector(`input[name="${name}"][value="${value}"]`)
+                      : root.querySelector(`input[name="${name}"]`);
+  const before = state(gd);
+  const ms = await new Promise((resolve, reject) => {
+    const timer = setTimeout(() => reject(new Error('no plotly_afterplot within 10 s')), 10000);
+    let t0;
+    gd.once('plotly_afterplot', () => { clearTimeout(timer); resolve(performance.now() - t0); });
+    t0 = performance.now();
+    if (radio) { input.checked = true; } else { input.value = String(value); }
+    input.dispatchEvent(new Event('input', {bubbles: true}));
+  });
+  return {ms, changed: state(gd) !== before, message: root.querySelector('.deltalib-message').textContent,
+          shown: root.querySelector(`output[for="${input.id}"]`) ? root.querySelector(`output[for="${input.id}"]`).textContent : null};
+}"""
+
+
+class _Quiet(http.server.SimpleHTTPRequestHandler):
+    def log_message(self, *args):
+        pass
+
+
+@pytest.fixture(scope="module")
+def server():
+    if not (HTML / "index.html").is_file():
+        pytest.fail(f"{HTML} has no index.html: build the book first (make book)")
+    httpd = http.server.ThreadingHTTPServer(("127.0.0.1", 0), functools.partial(_Quiet, directory=str(HTML)))
+    threading.Thread(target=httpd.serve_forever, daemon=True).start()
+    yield f"http://127.0.0.1:{httpd.server_address[1]}/"
+    httpd.shutdown()
+    httpd.server_close()
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    if not os.access(CHROMIUM, os.X_OK):
+        pytest.fail(f"{CHROMIUM} not found: install Debian's chromium (make chromium)")
+    pw = sync_playwright().start()
+    b = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+    try:
+        yield b
+    finally:
+        b.close()
+        pw.stop()
+
+
+@pytest.fixture(scope="module")
+def cases():
+    from deltalib.book import port_cases
+
+    return port_cases.generate()
+
+
+def _url(server: str, scheme: str, docname: str) -> str:
+    if scheme == "http":
+        return server + f"{docname}.html"
+    return (HTML / f"{docname}.html").as_uri()
+
+
+class _Page:
+    """A page opened offline, collecting console errors, page errors and foreign requests."""
+
+    def __init__(self, browser, url: str, *, javascript: bool = True):
+        self.problems: list[str] = []
+        self.ctx = browser.new_context(viewport={"width": 1280, "height": 900}, java_script_enabled=javascript)
+        self.ctx.set_default_timeout(TIMEOUT_MS)
+        self.ctx.add_init_script(_COUNT_WEBGL)
+        self.page = self.ctx.new_page()
+
+        def route(r):
+            parts = urlsplit(r.request.url)
+            if parts.scheme in ("file", "data", "blob", "about") or parts.hostname in LOCAL_HOSTS:
+                r.continue_()
+            else:
+                self.problems.append(f"request to another host: {r.request.url}")
+                r.abort()
+
+        self.page.route("**/*", route)
+        self.page.on("console", lambda m: m.type == "error" and self.problems.append(f"console error: {m.text}"))
+        self.page.on("pageerror", lambda e: self.problems.append(f"page error: {e}"))
+        self.page.on("requestfailed", lambda r: self.problems.append(f"request failed: {r.url} ({r.failure})"))
+        self.page.goto(url, wait_until="load")
+
+    def close(self):
+        self.ctx.close()
+
+
+def _mounted(page, kind: str) -> str:
+    sel = f'.deltalib-explorer[data-explorer="{kind}"]'
+    page.wait_for_function(
+        """(sel) => { const r = document.querySelector(sel);
+             return r && !r.hidden && r.querySelector('.deltalib-explorer-graph.js-plotly-plot .main-svg'); }""",
+        arg=sel, timeout=TIMEOUT_MS)
+    return sel
+
+
+@pytest.mark.parametrize("scheme", ["http", "file"])
+def test_port_agrees_with_deltalib(scheme, server, browser, cases):
+    from deltalib.book import port_cases
+
+    p = _Page(browser, _url(server, scheme, "notebooks/01_kinematics"))
+    try:
+        p.page.wait_for_function("() => window.deltalib && window.deltalib.level2", timeout=TIMEOUT_MS)
+        got = p.page.evaluate(
+            """(cases) => cases.map(c => { try { return {value: window.deltalib[c.fn](...c.args)}; }
+                                          catch (e) { return {error: String(e.message)}; } })""",
+            cases)
+    finally:
+        p.close()
+    assert not p.problems, p.problems
+    assert len(got) == len(cases) >= 1000
+    bad = [f"{c['fn']} {c['args']}: {m}" for c, g in zip(cases, got) if (m := port_cases.agree(c, g))]
+    refused = sum("error" in c for c in cases)
+    near = sum(1 for c, g in zip(cases, got) if c["fn"] == "workspace" and "value" in g
+               and g["value"]["box_inside"] != c["expect"]["box_inside"])
+    print(f"\n[{scheme}] {len(cases)} cases through window.deltalib: {len(cases) - len(bad)} agree "
+          f"({refused} refusals; {near} workspace answers differ inside the near-boundary band)")
+    assert not bad, f"{len(bad)} case(s) disagree:\n  " + "\n  ".join(bad[:20])
+
+
+def _controls(page, sel: str) -> list[dict]:
+    return page.evaluate(
+        """(sel) => Array.from(document.querySelector(sel).querySelectorAll('input')).map(i => ({
+             name: i.name, type: i.type, id: i.id, value: i.value, min: i.min, max: i.max, step: i.step,
+             checked: i.checked,
+             label: (document.querySelector(`label[for="${i.id}"]`) || {}).textContent || null,
+             shown: (document.querySelector(`output[for="${i.id}"]`) || {}).textContent || null }))""",
+        sel)
+
+
+def _other_value(c: dict) -> float:
+    v, lo, hi, step = (float(c[k]) for k in ("value", "min", "max", "step"))
+    up = v + 3 * step
+    return round(up if up <= hi else v - 3 * step, 10)
+
+
+@pytest.mark.parametrize("scheme", ["http", "file"])
+@pytest.mark.parametrize("docname", list(EXPLORERS))
+def test_explorer(docname, scheme, server, browser):
+    kind, target_ms = EXPLORERS[docname]
+    p = _Page(browser, _url(server, scheme, docname))
+    page = p.page
+    try:
+        sel = _mounted(page, kind)
+        page.wait_for_timeout(300)
+        model = page.locator(sel + " .deltalib-model").inner_text()
+        assert "grid" in model and "model" in model.lower(), model
+        controls = _controls(page, sel)
+        names = {c["name"] for c in controls}
+        expected = {"kinematics": {"a", "b", "R", "r", "x", "y", "z"},
+                    "stiffness": {"a", "b", "R", "r", "z", "k", "map"},
+                    "error": {"a", "b", "R", "r", "z", "eps_deg", "map"},
+                    "level2": {"a", "b", "R", "r", "LX", "LY", "LZ", "dx", "dy", "dz"}}[kind]
+        assert names == expected, names
+        for c in controls:
+            assert c["label"], f"input {c['name']} has no label"
+            if c["type"] == "range":
+                assert c["shown"] and any(ch.isdigit() for ch in c["shown"]), f"{c['name']}: value not shown"
+        webgl_before = page.evaluate("() => window.__webglCanvases")
+
+        times = []
+        for c in controls:
+            if c["type"] == "radio":
+                if c["checked"]:
+                    continue
+                r = page.evaluate(_DRIVE, [sel, c["name"], c["value"], True])
+                assert r["changed"], f"{kind}: choosing {c['name']}={c['value']} changed nothing drawn"
+                times.append(r["ms"])
+                continue
+            v0 = float(c["value"])
+            for v in (_other_value(c), v0):
+                r = page.evaluate(_DRIVE, [sel, c["name"], v, False])
+                assert r["changed"], f"{kind}: {c['name']} -> {v} changed nothing drawn"
+                assert r["shown"].split()[0] == f"{v:.{len(c['step'].split('.')[1]) if '.' in c['step'] else 0}f}", r
+                times.append(r["ms"])
+                page.wait_for_timeout(30)
+        # the keyboard: focus each range input, arrow right then left, each redraws
+        for c in controls:
+            if c["type"] != "range":
+                continue
+            for key in ("ArrowRight", "ArrowLeft"):
+                before = page.evaluate("(sel) => (" + _STATE + ")(document.querySelector(sel + ' .deltalib-explorer-graph'))", sel)
+                page.focus(f"#{c['id']}")
+                page.keyboard.press(key)
+                page.wait_for_function(
+                    "([sel, before]) => (" + _STATE + ")(document.querySelector(sel + ' .deltalib-explorer-graph')) !== before",
+                    arg=[sel, before], timeout=10_000)
+        radios = [c for c in controls if c["type"] == "radio"]
+        if radios:  # arrow keys move between the options of a radio group
+            first = radios[0]
+            page.focus(f"#{first['id']}")
+            checked_before = page.evaluate(f"() => document.querySelector('{sel} input[name=\"{first['name']}\"]:checked').value")
+            page.keyboard.press("ArrowRight")
+            page.wait_for_function(
+                f"(v) => document.querySelector('{sel} input[name=\"{first['name']}\"]:checked').value !== v",
+                arg=checked_before, timeout=10_000)
+
+        # rapid input: twenty events in one task give one redraw, with the last value
+        burst = page.evaluate(
+            """async ([sel, name, lo, hi]) => {
+                 const root = document.querySelector(sel), gd = root.querySelector('.deltalib-explorer-graph');
+                 const input = root.querySelector(`input[name="${name}"]`);
+                 let n = 0; const count = () => { n++; }; gd.on('plotly_afterplot', count);
+                 for (let i = 0; i < 20; i++) { input.value = String(lo + (hi - lo) * i / 19); input.dispatchEvent(new Event('input', {bubbles: true})); }
+                 await new Promise(r => setTimeout(r, 800));
+                 gd.removeListener('plotly_afterplot', count);
+                 return {n, title: (gd.layout.title || {}).text, value: input.value}; }""",
+            [sel, "a", 30.0, 35.0] if kind != "level2" else [sel, "a", 39.0, 39.9863])
+        assert burst["n"] == 1, f"{kind}: 20 rapid inputs gave {burst['n']} redraws"
+        last = float(burst["value"])
+        assert f"{last:g}" in burst["title"], (burst, last)
+
+        # geometries that cannot assemble and points outside W: said, not drawn
+        limits = {c["name"]: c for c in controls if c["type"] == "range"}
+        for name, end in (("b", "min"), ("R", "max"), ("r", "min"), ("a", "max")):
+            bad = page.evaluate(_DRIVE, [sel, name, float(limits[name][end]), False])
+        assert "cannot assemble" in bad["message"], bad["message"]
+        drawn = page.evaluate("(sel) => document.querySelector(sel + ' .deltalib-explorer-graph').data.map(t => (t.x || []).length)", sel)
+        assert not any(drawn), f"{kind}: a geometry that cannot assemble was drawn: {drawn}"
+        for name in ("a", "b", "R", "r"):  # back to the defaults
+            page.evaluate(_DRIVE, [sel, name, float(limits[name]["value"]), False])
+        if kind == "kinematics":
+            out = page.evaluate(_DRIVE, [sel, "z", 140.0, False])
+            assert "outside the workspace" in out["message"], out["message"]
+            robot = page.evaluate("(sel) => document.querySelector(sel + ' .deltalib-explorer-graph').data.slice(0, 6).map(t => t.x.length)", sel)
+            assert not any(robot), f"a point outside W was drawn: {robot}"
+        if kind in ("stiffness", "error"):  # a zoom survives an update (uirevision)
+            gd = page.locator(sel + " .nsewdrag").first
+            box = gd.bounding_box()
+            page.mouse.move(box["x"] + 0.3 * box["width"], box["y"] + 0.3 * box["height"])
+            page.mouse.down()
+            page.mouse.move(box["x"] + 0.6 * box["width"], box["y"] + 0.6 * box["height"], steps=5)
+            page.mouse.up()
+            page.wait_for_timeout(300)
+            rng = page.evaluate("(sel) => document.querySelector(sel + ' .deltalib-explorer-graph')._fullLayout.xaxis.range.slice()", sel)
+            page.evaluate(_DRIVE, [sel, "z", 70.0, False])
+            after = page.evaluate("(sel) => document.querySelector(sel + ' .deltalib-explorer-graph')._fullLayout.xaxis.range.slice()", sel)
+            assert after == pytest.approx(rng), f"the zoom was lost: {rng} -> {after}"
+        webgl_after = page.evaluate("() => window.__webglCanvases")
+        assert webgl_after == webgl_before, f"{kind}: updates created {webgl_after - webgl_before} WebGL context(s)"
+    finally:
+        p.close()
+    assert not p.problems, f"{docname} ({scheme}):\n  " + "\n  ".join(p.problems)
+    med = statistics.median(times)
+    LATENCIES[f"{kind} ({scheme})"] = times
+    print(f"\n{kind} explorer ({scheme}): input -> plotly_afterplot over {len(times)} changes: median {med:.1f} ms, "
+          f"max {max(times):.1f} ms (target: median <= {target_ms:g} ms)")
+    assert med <= target_ms, f"{kind}: median latency {med:.1f} ms exceeds {target_ms:g} ms"
+
+
+@pytest.mark.parametrize("docname", list(EXPLORERS))
+def test_without_javascript(docname, server, browser):
+    kind, _ = EXPLORERS[docname]
+    p = _Page(browser, _url(server, "http", docname), javascript=False)
+    try:
+        root = p.page.locator(f'.deltalib-explorer[data-explorer="{kind}"]')
+        assert root.count() == 1
+        assert root.get_attribute("hidden") is not None, "the explorer must stay hidden without JavaScript"
+        assert "needs JavaScript" in p.page.locator("body").inner_text()
+        assert p.page.locator(".deltalib-plotly").count() > 0, "the chapter's figures are gone"
+    finally:
+        p.close()
