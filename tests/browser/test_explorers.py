@@ -303,6 +303,7 @@ def test_explorer(docname, scheme, server, browser):
             assert not any(robot), f"a point outside W was drawn: {robot}"
         if kind in ("stiffness", "error"):  # a zoom survives an update (uirevision)
             gd = page.locator(sel + " .nsewdrag").first
+            gd.scroll_into_view_if_needed()
             box = gd.bounding_box()
             page.mouse.move(box["x"] + 0.3 * box["width"], box["y"] + 0.3 * box["height"])
             page.mouse.down()
@@ -310,6 +311,7 @@ def test_explorer(docname, scheme, server, browser):
             page.mouse.up()
             page.wait_for_timeout(300)
             rng = page.evaluate("(sel) => document.querySelector(sel + ' .deltalib-explorer-graph')._fullLayout.xaxis.range.slice()", sel)
+            assert abs(rng[0] + rng[1]) > 1e-3 * abs(rng[1] - rng[0]), f"the drag did not zoom: {rng}"
             page.evaluate(_DRIVE, [sel, "z", 70.0, False])
             after = page.evaluate("(sel) => document.querySelector(sel + ' .deltalib-explorer-graph')._fullLayout.xaxis.range.slice()", sel)
             assert after == pytest.approx(rng), f"the zoom was lost: {rng} -> {after}"

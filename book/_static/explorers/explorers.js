@@ -146,75 +146,100 @@
     });
   };
 
-  // --- kinematics: the robot and the section of W through P (chapter 2) -----------------
-  var ROBOT_STYLES = [["base", {color: "#444", width: 7}], ["proximal links a", {color: "#1f77b4", width: 9}],
-                      ["distal parallelograms b", {color: "#ff7f0e", width: 4}], ["platform r", {color: "#2ca02c", width: 7}]];
-  function robotData(v) {
+  // --- kinematics: the robot and the sections of W through P (chapter 2) ----------------
+  // Two views, both 2-D (SVG, no WebGL, so an update stays cheap): from above, the section
+  // of W at the height of P with the robot projected on it; from the side, the section
+  // y = y_P with the robot projected on it (z down, as in the thesis).  The sections are
+  // cached per geometry and height (or y), and passed to plotly as the same objects while
+  // they hold, so a move of P redraws only the robot.
+  var LINKS = [["base", "#444", 5], ["proximal links a", "#1f77b4", 6], ["distal links b", "#ff7f0e", 3], ["platform r", "#2ca02c", 5]];
+  function robotLines(v) {
     var k = I.robotPoints(G(v), [v.x, v.y, v.z]), w = v.r / 3.0;
     var A = k.A, B = k.B, C = k.C, F = k.F;
     function off(p, i, s) { return [p[0] + s * w * F[i][0], p[1] + s * w * F[i][1], p[2]]; }
-    var base = [], prox = [], dist = [], ring = [], joints = [];
+    var base = [], prox = [], dist = [], plat = [], ring = [];
     for (var i = 0; i < 3; i++) {
       base.push([A[i], A[(i + 1) % 3]]);
-      base.push([off(A[i], i, -1), off(A[i], i, 1)]);
       prox.push([A[i], B[i]]);
-      prox.push([off(B[i], i, -1), off(B[i], i, 1)]);
       for (var s = -1; s <= 1; s += 2) { dist.push([off(B[i], i, s), off(C[i], i, s)]); ring.push(off(C[i], i, s)); }
-      joints.push(A[i], off(B[i], i, -1), off(B[i], i, 1), off(C[i], i, -1), off(C[i], i, 1));
     }
-    var plat = [];
     for (var j = 0; j < 6; j++) { plat.push([ring[j], ring[(j + 1) % 6]]); }
-    var out = [segments(base), segments(prox), segments(dist), segments(plat)];
-    out.push({x: joints.map(function (p) { return p[0]; }), y: joints.map(function (p) { return p[1]; }), z: joints.map(function (p) { return p[2]; })});
-    out.push({x: [v.x], y: [v.y], z: [v.z]});
-    return {traces: out, theta: k.theta};
+    return {lines: [segments(base), segments(prox), segments(dist), segments(plat)], theta: k.theta};
   }
-  function robotTraces(data) {
-    var t = ROBOT_STYLES.map(function (s, k) {
-      return {type: "scatter3d", mode: "lines", name: s[0], line: s[1], hoverinfo: "skip", x: data[k].x, y: data[k].y, z: data[k].z};
-    });
-    t.push({type: "scatter3d", mode: "markers", name: "joints", marker: {size: 3, color: "#222"}, hoverinfo: "skip", x: data[4].x, y: data[4].y, z: data[4].z});
-    t.push({type: "scatter3d", mode: "markers", name: "P", marker: {size: 6, color: "crimson"}, x: data[5].x, y: data[5].y, z: data[5].z,
-            hovertemplate: "P = (%{x:.3f}, %{y:.3f}, %{z:.3f})<extra></extra>"});
-    return t;
-  }
-  var EMPTY3 = {x: [], y: [], z: []};
   function kinematicsSpec(cfg) {
-    var box = cfg.box || [40, 40, 30], boxCache = {};
-    var n = cfg.section_n || 81;
-    function scene(v) {
-      var reach = v.a + v.b, ext = Math.max(v.R, v.r) + v.a + 0.5 * v.b;
-      return {domain: {x: [0, 0.56], y: [0, 1]},
-              xaxis: {range: [-ext, ext], title: {text: "x"}}, yaxis: {range: [-ext, ext], title: {text: "y"}},
-              zaxis: {range: [reach + 5, -0.4 * reach], title: {text: "z (down)"}},
-              aspectmode: "manual", aspectratio: {x: 1, y: 1, z: (1.4 * reach + 5) / (2 * ext)},
-              camera: {eye: {x: 1.25, y: -1.25, z: -0.5}, up: {x: 0, y: 0, z: -1}}};
+    var box = cfg.box || [40, 40, 30], n = cfg.section_n || 81;
+    var memo = {box: {}, top: {key: null}, side: {key: null}};
+    function sectionTop(g, v, ext) {
+      var key = gKey(v) + "|" + v.z;
+      if (memo.top.key !== key) {
+        var xs = Array.from(I.linspace(-ext, ext, n)), rows = [];
+        for (var iy = 0; iy < n; iy++) {
+          var row = new Array(n);
+          for (var ix = 0; ix < n; ix++) { row[ix] = inside(g, xs[ix], xs[iy], v.z) ? 1 : null; }
+          rows.push(row);
+        }
+        memo.top = {key: key, trace: {type: "heatmap", x: xs, y: xs.slice(), z: rows, xaxis: "x", yaxis: "y", showscale: false,
+                    colorscale: [[0, "#c6dbef"], [1, "#c6dbef"]], zsmooth: "fast", hoverinfo: "skip", name: "W at z of P", showlegend: false}};
+      }
+      return memo.top.trace;
     }
+    function sectionSide(g, v, ext, zmax) {
+      var key = gKey(v) + "|" + v.y;
+      if (memo.side.key !== key) {
+        var xs = Array.from(I.linspace(-ext, ext, n)), zs = Array.from(I.linspace(0, zmax, n)), rows = [];
+        for (var iz = 0; iz < n; iz++) {
+          var row = new Array(n);
+          for (var ix = 0; ix < n; ix++) { row[ix] = inside(g, xs[ix], v.y, zs[iz]) ? 1 : null; }
+          rows.push(row);
+        }
+        memo.side = {key: key, trace: {type: "heatmap", x: xs, y: zs, z: rows, xaxis: "x2", yaxis: "y2", showscale: false,
+                     colorscale: [[0, "#c6dbef"], [1, "#c6dbef"]], zsmooth: "fast", hoverinfo: "skip", name: "W at y of P", showlegend: false}};
+      }
+      return memo.side.trace;
+    }
+    function inside(g, x, y, z) { return I.h(g, x, y, z, 0) <= 0 && I.h(g, x, y, z, 1) <= 0 && I.h(g, x, y, z, 2) <= 0; }
+    function rect(x0, x1, y0, y1) { return {x: [x0, x1, x1, x0, x0], y: [y0, y0, y1, y1, y0]}; }
     function layout(v, title) {
-      var ext = v.a + v.b;
-      return {title: {text: title, font: {size: 14}}, height: 540, margin: {l: 0, r: 10, t: 50, b: 40},
-              scene: scene(v), legend: {x: 0.0, y: 1.0},
-              xaxis: {domain: [0.64, 1.0], title: {text: "x"}, range: [-ext, ext]},
-              yaxis: {title: {text: "y"}, scaleanchor: "x", scaleratio: 1, range: [-ext, ext]},
-              showlegend: true};
+      var ext = Math.max(v.R, v.r) + v.a + 0.6 * v.b, zmax = v.a + v.b;
+      return {title: {text: title, font: {size: 14}}, height: 560, margin: {l: 55, r: 10, t: 50, b: 45},
+              showlegend: false,
+              xaxis: {domain: [0, 0.46], title: {text: "x (cm), seen from above"}, range: [-ext, ext]},
+              yaxis: {title: {text: "y (cm)"}, scaleanchor: "x", scaleratio: 1, range: [-ext, ext]},
+              xaxis2: {domain: [0.54, 1], title: {text: "x (cm), seen from the side (section y = y_P)"}, range: [-ext, ext], anchor: "y2"},
+              yaxis2: {title: {text: "z (cm, down)"}, scaleanchor: "x2", scaleratio: 1, range: [zmax, -0.25 * zmax], anchor: "x2"}};
     }
-    function sectionTraces(v, hw) {
-      var sec = I.section(G(v), v.z, n, hw);
-      return [{type: "heatmap", x: sec.x, y: sec.y, z: sec.z, colorscale: [[0, "#9ecae1"], [1, "#9ecae1"]], showscale: false,
-               name: "section of W at z of P", showlegend: false, hoverinfo: "skip", xaxis: "x", yaxis: "y"}];
-    }
-    function boxSection(v, c) {
-      if (Math.abs(v.z - c[2]) > box[2] / 2) { return {x: [], y: []}; }
-      var x0 = c[0] - box[0] / 2, x1 = c[0] + box[0] / 2, y0 = c[1] - box[1] / 2, y1 = c[1] + box[1] / 2;
-      return {x: [x0, x1, x1, x0, x0], y: [y0, y0, y1, y1, y0]};
+    function traces(v, g, robot, home) {
+      var ext = Math.max(v.R, v.r) + v.a + 0.6 * v.b;
+      var t = [sectionTop(g, v, ext), sectionSide(g, v, ext, v.a + v.b)];
+      var hx = box[0] / 2, hy = box[1] / 2, hz = box[2] / 2;
+      var top = Math.abs(v.z - home[2]) <= hz ? rect(-hx, hx, -hy, hy) : {x: [], y: []};
+      var side = Math.abs(v.y) <= hy ? rect(-hx, hx, home[2] - hz, home[2] + hz) : {x: [], y: []};
+      t.push({type: "scatter", mode: "lines", x: top.x, y: top.y, xaxis: "x", yaxis: "y", name: "case-study box",
+              legendgroup: "box", line: {color: "crimson", width: 2, dash: "dot"}, hoverinfo: "skip"});
+      t.push({type: "scatter", mode: "lines", x: side.x, y: side.y, xaxis: "x2", yaxis: "y2", name: "case-study box",
+              legendgroup: "box", showlegend: false, line: {color: "crimson", width: 2, dash: "dot"}, hoverinfo: "skip"});
+      LINKS.forEach(function (l, k) {
+        var d = robot ? robot.lines[k] : {x: [], y: [], z: []};
+        t.push({type: "scatter", mode: "lines", x: d.x, y: d.y, xaxis: "x", yaxis: "y", name: l[0], legendgroup: l[0],
+                line: {color: l[1], width: l[2]}, hoverinfo: "skip"});
+        t.push({type: "scatter", mode: "lines", x: d.x, y: d.z, xaxis: "x2", yaxis: "y2", name: l[0], legendgroup: l[0],
+                showlegend: false, line: {color: l[1], width: l[2]}, hoverinfo: "skip"});
+      });
+      var px = robot ? [v.x] : [], py = robot ? [v.y] : [], pz = robot ? [v.z] : [];
+      t.push({type: "scatter", mode: "markers", x: px, y: py, xaxis: "x", yaxis: "y", name: "P", legendgroup: "P",
+              marker: {size: 9, color: "crimson"}, hovertemplate: "P = (%{x:.2f}, %{y:.2f})<extra></extra>"});
+      t.push({type: "scatter", mode: "markers", x: px, y: pz, xaxis: "x2", yaxis: "y2", name: "P", legendgroup: "P",
+              showlegend: false, marker: {size: 9, color: "crimson"}, hovertemplate: "P: x = %{x:.2f}, z = %{y:.2f}<extra></extra>"});
+      return t;
     }
     return {
-      title: "Kinematics explorer: the robot, theta and the section of W through P",
-      model: "Closed-form inverse kinematics (the root with the smaller |theta|) and the robot drawn at P; right: " +
-             "the section of W at the height of P on an " + n + " x " + n + " grid, with the case study's " +
-             box.join(" x ") + " box about home. The box test: its eight corners (eq. 2.41) and the whole box " +
-             "(21 x 21 x 21 grid refined by gradient ascent).",
-      height: 540,
+      title: "Kinematics explorer: the robot, theta and the sections of W through P",
+      model: "Closed-form kinematic model (inverse kinematics: the root with the smaller |theta|); the robot drawn at P " +
+             "from above and from the side over the sections of W through P, each on an " + n + " x " + n + " grid, with the " +
+             "case study's " + box.join(" x ") + " box about home. The box test: its eight corners (eq. 2.41) and the whole " +
+             "box (21 x 21 x 21 grid refined by gradient ascent). Colours: W light blue, base grey, proximal links a blue, " +
+             "distal links b orange, platform r green, P red, the box red dotted.",
+      height: 560,
       controls: [
         {name: "a", label: "a", unit: "cm", min: 5, max: 45, step: 0.5, value: cfg.a},
         {name: "b", label: "b", unit: "cm", min: 40, max: 95, step: 0.5, value: cfg.b},
@@ -225,45 +250,29 @@
         {name: "z", label: "z", unit: "cm", min: 0, max: 140, step: 0.1, value: cfg.z}
       ],
       empty: function (v, why) {
-        var t = robotTraces([EMPTY3, EMPTY3, EMPTY3, EMPTY3, EMPTY3, EMPTY3]);
-        t.push({type: "heatmap", x: [], y: [], z: [], showscale: false, xaxis: "x", yaxis: "y"});
-        t.push({type: "scatter", x: [], y: [], mode: "lines", name: "box section", xaxis: "x", yaxis: "y"});
-        t.push({type: "scatter", x: [], y: [], mode: "markers", name: "P (section)", xaxis: "x", yaxis: "y"});
-        return {data: t, layout: layout(v.a + v.b > 0 ? v : {a: 30, b: 70, R: 20, r: 10}, "nothing to draw: " + why)};
+        var t = [{type: "heatmap", x: [], y: [], z: [], xaxis: "x", yaxis: "y", showscale: false},
+                 {type: "heatmap", x: [], y: [], z: [], xaxis: "x2", yaxis: "y2", showscale: false}];
+        return {data: t, layout: layout(v, "nothing to draw: " + why)};
       },
       figure: function (v) {
         var bad = geometryOrMessage(v);
         if (bad) { throw new Error(bad); }
         var g = I.geometry(G(v)), home = I.home(g), key = gKey(v);
-        if (!boxCache[key]) { boxCache = {}; boxCache[key] = I.boxCheck(g, box, home, 21); }
-        var chk = boxCache[key];
+        if (!memo.box[key]) { memo.box = {}; memo.box[key] = I.boxCheck(g, box, home, 21); }
+        var chk = memo.box[key];
         var fits = "the " + box.join(" x ") + " box about home: eight corners inside W " + (chk.corners_inside ? "yes" : "no") +
                    ", whole box inside W " + (chk.box_inside ? "yes" : "no");
-        var hw = v.a + v.b, traces, msg, bad2 = false, theta = null;
-        try {
-          var rd = robotData(v);
-          traces = robotTraces(rd.traces);
-          theta = rd.theta;
-        } catch (e) {
-          traces = robotTraces([EMPTY3, EMPTY3, EMPTY3, EMPTY3, EMPTY3, EMPTY3]);
-          msg = e.message; bad2 = true;
-        }
-        traces = traces.concat(sectionTraces(v, hw));
-        var bs = boxSection(v, home);
-        traces.push({type: "scatter", x: bs.x, y: bs.y, mode: "lines", name: "box section", line: {color: "crimson", width: 2},
-                     xaxis: "x", yaxis: "y", hoverinfo: "skip"});
-        traces.push({type: "scatter", x: [v.x], y: [v.y], mode: "markers", name: "P (section)", xaxis: "x", yaxis: "y",
-                     marker: {size: 9, color: theta ? "crimson" : "black", symbol: theta ? "circle" : "x"},
-                     hovertemplate: "P = (%{x:.2f}, %{y:.2f})<extra></extra>"});
-        if (theta) {
-          msg = "theta = (" + theta.map(function (t) { return (t * 180 / Math.PI).toFixed(3); }).join(", ") + ") deg; home z = " +
+        var robot = null, msg, isBad = false;
+        try { robot = robotLines(v); } catch (e) { msg = e.message; isBad = true; }
+        if (robot) {
+          msg = "theta = (" + robot.theta.map(function (t) { return (t * 180 / Math.PI).toFixed(3); }).join(", ") + ") deg; home z = " +
                 home[2].toFixed(3) + " cm; " + fits;
         } else {
-          msg = msg + " Nothing is drawn for it; " + fits;
+          msg = msg + ". Nothing is drawn for it; " + fits;
         }
         var title = "P = (" + v.x.toFixed(2) + ", " + v.y.toFixed(2) + ", " + v.z.toFixed(2) + ") cm; G = (" +
                     [v.a, v.b, v.R, v.r].join(", ") + ") cm";
-        return {data: traces, layout: layout(v, title), message: msg, bad: bad2};
+        return {data: traces(v, g, robot, home), layout: layout(v, title), message: msg, bad: isBad};
       }
     };
   }
@@ -315,7 +324,7 @@
           throw new Error("the plane z = " + v.z.toFixed(1) + " cm does not meet the workspace of G = (" +
                           [v.a, v.b, v.R, v.r].join(", ") + ") on the z axis");
         }
-        var trace = {type: "heatmap", x: m.x, y: m.y, z: m.z, colorscale: "Viridis",
+        var trace = {type: "heatmap", x: m.x, y: m.y, z: m.z, colorscale: "Viridis", zsmooth: "fast",
                      zmin: which === "eta" ? 0 : undefined, zmax: which === "eta" ? 1 : undefined,
                      colorbar: {title: {text: labels[which], side: "right"}},
                      hovertemplate: "x=%{x:.2f}<br>y=%{y:.2f}<br>" + labels[which] + "=%{z:.5g}<extra></extra>"};
