@@ -299,8 +299,8 @@ def test_explorer(docname, scheme, server, browser):
         if kind == "kinematics":
             out = page.evaluate(_DRIVE, [sel, "z", 140.0, False])
             assert "outside the workspace" in out["message"], out["message"]
-            robot = page.evaluate("(sel) => document.querySelector(sel + ' .deltalib-explorer-graph').data.slice(0, 6).map(t => t.x.length)", sel)
-            assert not any(robot), f"a point outside W was drawn: {robot}"
+            robot = page.evaluate("(sel) => document.querySelector(sel + ' .deltalib-explorer-graph').data.filter(t => t.type === 'scatter' && !/box/.test(t.name)).map(t => t.x.length)", sel)
+            assert len(robot) == 10 and not any(robot), f"a point outside W was drawn: {robot}"
         if kind in ("stiffness", "error"):  # a zoom survives an update (uirevision)
             gd = page.locator(sel + " .nsewdrag").first
             gd.scroll_into_view_if_needed()

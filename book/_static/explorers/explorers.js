@@ -169,39 +169,46 @@
   function kinematicsSpec(cfg) {
     var box = cfg.box || [40, 40, 30], n = cfg.section_n || 81;
     var memo = {box: {}, top: {key: null}, side: {key: null}};
+    // A section of W as a small image (one pixel per grid point, light blue inside),
+    // drawn by plotly as a layout image under the robot: a background that the data
+    // updates of a move of P leave alone.  row(i) gives the i-th row from the image's top.
+    function sectionImage(width, rows, test) {
+      var canvas = document.createElement("canvas");
+      canvas.width = width; canvas.height = rows;
+      var ctx = canvas.getContext("2d"), img = ctx.createImageData(width, rows), d = img.data;
+      for (var i = 0; i < rows; i++) {
+        for (var j = 0; j < width; j++) {
+          if (test(i, j)) { var o = 4 * (i * width + j); d[o] = 198; d[o + 1] = 219; d[o + 2] = 239; d[o + 3] = 255; }
+        }
+      }
+      ctx.putImageData(img, 0, 0);
+      return canvas.toDataURL("image/png");
+    }
     function sectionTop(g, v, ext) {
       var key = gKey(v) + "|" + v.z;
       if (memo.top.key !== key) {
-        var xs = Array.from(I.linspace(-ext, ext, n)), rows = [];
-        for (var iy = 0; iy < n; iy++) {
-          var row = new Array(n);
-          for (var ix = 0; ix < n; ix++) { row[ix] = inside(g, xs[ix], xs[iy], v.z) ? 1 : null; }
-          rows.push(row);
-        }
-        memo.top = {key: key, trace: {type: "heatmap", x: xs, y: xs.slice(), z: rows, xaxis: "x", yaxis: "y", showscale: false,
-                    colorscale: [[0, "#c6dbef"], [1, "#c6dbef"]], zsmooth: "fast", hoverinfo: "skip", name: "W at z of P", showlegend: false}};
+        var xs = I.linspace(-ext, ext, n);
+        var src = sectionImage(n, n, function (i, j) { return inside(g, xs[j], xs[n - 1 - i], v.z); });
+        memo.top = {key: key, image: {source: src, xref: "x", yref: "y", x: -ext, y: ext, sizex: 2 * ext, sizey: 2 * ext,
+                    xanchor: "left", yanchor: "top", sizing: "stretch", layer: "below"}};
       }
-      return memo.top.trace;
+      return memo.top.image;
     }
     function sectionSide(g, v, ext, zmax) {
       var key = gKey(v) + "|" + v.y;
       if (memo.side.key !== key) {
-        var xs = Array.from(I.linspace(-ext, ext, n)), zs = Array.from(I.linspace(0, zmax, n)), rows = [];
-        for (var iz = 0; iz < n; iz++) {
-          var row = new Array(n);
-          for (var ix = 0; ix < n; ix++) { row[ix] = inside(g, xs[ix], v.y, zs[iz]) ? 1 : null; }
-          rows.push(row);
-        }
-        memo.side = {key: key, trace: {type: "heatmap", x: xs, y: zs, z: rows, xaxis: "x2", yaxis: "y2", showscale: false,
-                     colorscale: [[0, "#c6dbef"], [1, "#c6dbef"]], zsmooth: "fast", hoverinfo: "skip", name: "W at y of P", showlegend: false}};
+        var xs = I.linspace(-ext, ext, n), zs = I.linspace(0, zmax, n);
+        var src = sectionImage(n, n, function (i, j) { return inside(g, xs[j], v.y, zs[i]); });
+        memo.side = {key: key, image: {source: src, xref: "x2", yref: "y2", x: -ext, y: 0, sizex: 2 * ext, sizey: zmax,
+                     xanchor: "left", yanchor: "top", sizing: "stretch", layer: "below"}};
       }
-      return memo.side.trace;
+      return memo.side.image;
     }
     function inside(g, x, y, z) { return I.h(g, x, y, z, 0) <= 0 && I.h(g, x, y, z, 1) <= 0 && I.h(g, x, y, z, 2) <= 0; }
     function rect(x0, x1, y0, y1) { return {x: [x0, x1, x1, x0, x0], y: [y0, y0, y1, y1, y0]}; }
-    function layout(v, title) {
+    function layout(v, title, images) {
       var ext = Math.max(v.R, v.r) + v.a + 0.6 * v.b, zmax = v.a + v.b;
-      return {title: {text: title, font: {size: 14}}, height: 560, margin: {l: 55, r: 10, t: 50, b: 45},
+      return {images: images || [], title: {text: title, font: {size: 14}}, height: 560, margin: {l: 55, r: 10, t: 50, b: 45},
               showlegend: false,
               xaxis: {domain: [0, 0.46], title: {text: "x (cm), seen from above"}, range: [-ext, ext]},
               yaxis: {title: {text: "y (cm)"}, scaleanchor: "x", scaleratio: 1, range: [-ext, ext]},
@@ -210,7 +217,7 @@
     }
     function traces(v, g, robot, home) {
       var ext = Math.max(v.R, v.r) + v.a + 0.6 * v.b;
-      var t = [sectionTop(g, v, ext), sectionSide(g, v, ext, v.a + v.b)];
+      var t = [];
       var hx = box[0] / 2, hy = box[1] / 2, hz = box[2] / 2;
       var top = Math.abs(v.z - home[2]) <= hz ? rect(-hx, hx, -hy, hy) : {x: [], y: []};
       var side = Math.abs(v.y) <= hy ? rect(-hx, hx, home[2] - hz, home[2] + hz) : {x: [], y: []};
@@ -250,9 +257,8 @@
         {name: "z", label: "z", unit: "cm", min: 0, max: 140, step: 0.1, value: cfg.z}
       ],
       empty: function (v, why) {
-        var t = [{type: "heatmap", x: [], y: [], z: [], xaxis: "x", yaxis: "y", showscale: false},
-                 {type: "heatmap", x: [], y: [], z: [], xaxis: "x2", yaxis: "y2", showscale: false}];
-        return {data: t, layout: layout(v, "nothing to draw: " + why)};
+        var t = [{type: "scatter", x: [], y: [], xaxis: "x", yaxis: "y"}, {type: "scatter", x: [], y: [], xaxis: "x2", yaxis: "y2"}];
+        return {data: t, layout: layout(v, "nothing to draw: " + why, [])};
       },
       figure: function (v) {
         var bad = geometryOrMessage(v);
@@ -272,7 +278,9 @@
         }
         var title = "P = (" + v.x.toFixed(2) + ", " + v.y.toFixed(2) + ", " + v.z.toFixed(2) + ") cm; G = (" +
                     [v.a, v.b, v.R, v.r].join(", ") + ") cm";
-        return {data: traces(v, g, robot, home), layout: layout(v, title), message: msg, bad: isBad};
+        var ext = Math.max(v.R, v.r) + v.a + 0.6 * v.b;
+        var images = [sectionTop(g, v, ext), sectionSide(g, v, ext, v.a + v.b)];
+        return {data: traces(v, g, robot, home), layout: layout(v, title, images), message: msg, bad: isBad};
       }
     };
   }
