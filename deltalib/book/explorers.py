@@ -13,7 +13,8 @@ with JavaScript disabled the page shows the chapter's static figures and a note 
 * :func:`kinematics` (chapter 2): a, b, R, r and P = (x, y, z); the robot, theta, the section
   of W through P and whether the case study's box fits.
 * :func:`stiffness` (chapter 3): kappa_s or eta_s on a plane z, over a, b, R, r, z and k.
-* :func:`error` (chapter 4): the geometric model's errors on a plane z, over a, b, R, r, z, eps.
+* :func:`error` (chapter 4): the geometric model's errors on a plane z, over a, b, R, r, z, eps,
+  and beside them the inverse condition numbers of J and the first-order / geometric ratio.
 * :func:`level2` (chapter 5): the error curves f_i(eps) and eps_d over G, the box and targets.
 
 (The folder is ``book/_static/explorers``, not ``book/_static/deltalib``: Sphinx applies the

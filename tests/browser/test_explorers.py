@@ -339,3 +339,55 @@ def test_without_javascript(docname, server, browser):
         assert p.page.locator(".deltalib-plotly").count() > 0, "the chapter's figures are gone"
     finally:
         p.close()
+
+
+@pytest.mark.parametrize("which", ["log10kappa", "kappa", "eta", "dx", "dy", "dz", "overall", "inv2", "invF", "ratio"])
+def test_maps_agree_with_deltalib(which, server, browser):
+    """The explorers' maps (deltalib.internal.planeMap) against deltalib on the same grid:
+    the same points blank, and the values to 1e-9 (stiffness, condition numbers) or 1e-6
+    (the geometric model's errors and the first-order ratio) relative."""
+    import numpy as np
+
+    from deltalib.accuracy import first_order_error, geometric_error, inverse_condition
+    from deltalib.geometry import Geometry
+    from deltalib.stiffness import stiffness_indices
+
+    G, z, n, hw = {"a": 31.0, "b": 68.5, "R": 18.25, "r": 9.5}, 70.5, 61, 62.0
+    param = 2.5 if which in ("log10kappa", "kappa", "eta") else np.radians(0.07)
+    p = _Page(browser, _url(server, "http", "notebooks/03_error_models"))
+    try:
+        p.page.wait_for_function("() => window.deltalib && window.deltalib.internal", timeout=TIMEOUT_MS)
+        got = p.page.evaluate("([G, z, n, which, param, hw]) => window.deltalib.internal.planeMap(G, z, n, which, param, hw)",
+                              [G, z, n, which, float(param), hw])
+    finally:
+        p.close()
+    assert not p.problems, p.problems
+    g = Geometry(**G)
+    xs = np.linspace(-hw, hw, n)
+    X, Y = np.meshgrid(xs, xs, indexing="xy")  # rows are y, as plotly's heatmap
+    P = np.stack([X, Y, np.full_like(X, z)], axis=-1)
+    if which in ("log10kappa", "kappa", "eta"):
+        kappa, eta, ok = stiffness_indices(g, P, k=param, invalid="nan", backend="numpy")
+        ref = {"log10kappa": np.log10(kappa), "kappa": kappa, "eta": eta}[which]
+        tol = 1e-9
+    elif which in ("inv2", "invF"):
+        ref, ok = inverse_condition(g, P, norm="2" if which == "inv2" else "fro", invalid="nan")
+        tol = 1e-9
+    else:
+        err, ok = geometric_error(g, P, param, invalid="nan", backend="numpy")
+        if which == "ratio":
+            Q = np.where(ok[..., None], P, g.home)
+            ref = first_order_error(g, Q, param).overall / err.overall
+        else:
+            ref = np.log10(getattr(err, which))
+        tol = 1e-6
+    vals = np.array([[np.nan if v is None else v for v in row] for row in got["z"]], float)
+    assert np.allclose(got["x"], xs, rtol=0, atol=0) and np.allclose(got["y"], xs, rtol=0, atol=0)
+    have = np.isfinite(vals)
+    assert (have == ok).all(), f"{int((have != ok).sum())} points blank in one map and not the other"
+    assert ok.sum() > 0.3 * n * n
+    if which.startswith("log10") or which in ("dx", "dy", "dz", "overall"):
+        vals, ref = 10**vals, 10**ref
+    rel = np.abs(vals[ok] - ref[ok]) / np.abs(ref[ok])
+    print(f"\nmap {which}: {int(ok.sum())} points, largest relative difference {rel.max():.2e}")
+    assert rel.max() <= tol

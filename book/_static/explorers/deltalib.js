@@ -625,8 +625,36 @@
     }
     return 1.02 * best;
   }
+  // J = Jp^-1 J_theta from the rows n_i of Jp: Jp^-1 has the columns (n_2 x n_3, n_3 x n_1,
+  // n_1 x n_2) / det Jp (deltalib.kinematics._jacobian_from); J row-major into out
+  function jacobianFrom(n, dth, det, out) {
+    var r0 = [n[0], n[1], n[2]], r1 = [n[3], n[4], n[5]], r2 = [n[6], n[7], n[8]];
+    var cols = [cross(r1, r2), cross(r2, r0), cross(r0, r1)];
+    for (var i = 0; i < 3; i++) { for (var j = 0; j < 3; j++) { out[3 * i + j] = cols[j][i] * (dth[j] / det); } }
+    return out;
+  }
+  // the Jacobian error model's figures at a regular pose (deltalib.accuracy.inverse_condition)
+  function inverseConditionF(n, dth, det) {
+    var J = jacobianFrom(n, dth, det, new Float64Array(9)), jf = 0;
+    for (var k = 0; k < 9; k++) { jf += J[k] * J[k]; }
+    var jinv = 1.0 / (dth[0] * dth[0]) + 1.0 / (dth[1] * dth[1]) + 1.0 / (dth[2] * dth[2]);
+    return 1.0 / (Math.sqrt(jf) * Math.sqrt(jinv) / 3.0);
+  }
+  // first-order overall error eps max_s |J s| over the corner signs (deltalib.accuracy.first_order_error)
+  function firstOrderOverall(n, dth, det, eps) {
+    var J = jacobianFrom(n, dth, det, new Float64Array(9)), best = 0;
+    for (var c = 0; c < 8; c++) {
+      var s = CORNERS[c], m = 0;
+      for (var i = 0; i < 3; i++) { var v = J[3 * i] * s[0] + J[3 * i + 1] * s[1] + J[3 * i + 2] * s[2]; m += v * v; }
+      if (Math.sqrt(m) > best) { best = Math.sqrt(m); }
+    }
+    return eps * best;
+  }
   // a map over the n x n grid of the plane z: values[iy][ix] (plotly's heatmap rows are y)
-  // of "kappa", "log10kappa", "eta" (k) or "dx", "dy", "dz", "overall" (eps_rad).
+  // of "kappa", "log10kappa", "eta" (param: k), "dx", "dy", "dz", "overall" (log10 of the
+  // geometric model's errors, param: eps_rad), "inv2", "invF" (the inverse condition
+  // numbers of J, 2-norm and Frobenius with its 1/3) or "ratio" (first-order over
+  // geometric overall error, param: eps_rad).
   function planeMap(G, z, n, which, param, halfWidth) {
     var g = geometry(G);
     var hw = halfWidth || planeHalfWidth(g, z);
@@ -645,8 +673,13 @@
             if (stiff) {
               stiffnessFrom(nn, dth, det, param, s);
               v = which === "eta" ? s[1] : (which === "kappa" ? s[0] : Math.log10(s[0]));
+            } else if (which === "inv2") {
+              stiffnessFrom(nn, dth, det, 1.0, s);
+              v = 1.0 / Math.sqrt(1.0 / s[1]);
+            } else if (which === "invF") {
+              v = inverseConditionF(nn, dth, det);
             } else if (errorFrom(g, x, y, z, th, param, e)) {
-              v = Math.log10(e[pick]);
+              v = which === "ratio" ? firstOrderOverall(nn, dth, det, param) / e[3] : Math.log10(e[pick]);
             }
           }
         }

@@ -303,10 +303,12 @@
     } else {
       controls.push({name: "eps_deg", label: "eps", unit: "deg", min: 0.001, max: 1, step: 0.001, value: cfg.eps_deg, width: "10em"});
       controls.push({name: "map", label: "error", value: cfg.map || "overall",
-                     options: [["overall", "overall"], ["dx", "dx"], ["dy", "dy"], ["dz", "dz"]]});
+                     options: [["overall", "overall"], ["dx", "dx"], ["dy", "dy"], ["dz", "dz"],
+                               ["inv2", "1/kappa_2"], ["invF", "1/kappa_F"], ["ratio", "first-order / geometric"]]});
     }
     var labels = {log10kappa: "log10 kappa_s (cm^2/k)", kappa: "kappa_s (cm^2/k)", eta: "eta_s",
-                  overall: "log10 overall error (cm)", dx: "log10 dx (cm)", dy: "log10 dy (cm)", dz: "log10 dz (cm)"};
+                  overall: "log10 overall error (cm)", dx: "log10 dx (cm)", dy: "log10 dy (cm)", dz: "log10 dz (cm)",
+                  inv2: "1/kappa_2 (2-norm)", invF: "1/kappa_F (Frobenius, with 1/3)", ratio: "first-order / geometric overall"};
     function layout(title) {
       return {title: {text: title, font: {size: 14}}, height: 540, margin: {l: 60, r: 20, t: 60, b: 50},
               xaxis: {title: {text: "x (cm)"}}, yaxis: {title: {text: "y (cm)"}, scaleanchor: "x", scaleratio: 1}};
@@ -316,7 +318,8 @@
       model: (stiff ? "Jacobian stiffness model K = k (J J^T)^-1 (section 3.2), stiffness index kappa_s = 1/sigma_min, " +
                       "condition index eta_s = sigma_min/sigma_max"
                     : "Geometric model (Algorithm 1: forward kinematics at the eight corners of theta_0 +/- eps), " +
-                      "drawn as log10") +
+                      "its errors drawn as log10; beside it the Jacobian error model (section 4.1: the inverse condition " +
+                      "numbers of J) and the first-order over the geometric overall error") +
              ", on a " + n + " x " + n + " grid over the section of W; the chapter's figures use 224 x 224 = 50,176 points.",
       height: 540,
       controls: controls,
@@ -333,10 +336,11 @@
                           [v.a, v.b, v.R, v.r].join(", ") + ") on the z axis");
         }
         var trace = {type: "heatmap", x: m.x, y: m.y, z: m.z, colorscale: "Viridis", zsmooth: "fast",
-                     zmin: which === "eta" ? 0 : undefined, zmax: which === "eta" ? 1 : undefined,
+                     zmin: /^(eta|inv2|invF)$/.test(which) ? 0 : undefined, zmax: /^(eta|inv2|invF)$/.test(which) ? 1 : undefined,
                      colorbar: {title: {text: labels[which], side: "right"}},
                      hovertemplate: "x=%{x:.2f}<br>y=%{y:.2f}<br>" + labels[which] + "=%{z:.5g}<extra></extra>"};
-        var what = stiff ? labels[which] + " (k = " + v.k.toFixed(1) + ")" : labels[which] + " at eps = " + v.eps_deg.toFixed(3) + " deg";
+        var what = stiff ? labels[which] + " (k = " + v.k.toFixed(1) + ")"
+                         : labels[which] + (/^inv/.test(which) ? "" : " at eps = " + v.eps_deg.toFixed(3) + " deg");
         var title = what + " on z = " + v.z.toFixed(1) + " cm for G = (" + [v.a, v.b, v.R, v.r].join(", ") + ") cm";
         var msg = m.valid.toLocaleString("en") + " of " + (n * n).toLocaleString("en") + " points have a value " +
                   "(blank: outside W, singular" + (stiff ? "" : ", or a corner that cannot assemble") + ")";
@@ -367,7 +371,8 @@
       title: "Level 2 explorer: the error curves f_i(eps) and eps_d",
       model: "Geometric model, " + grid.join(" x ") + " grid of W_P (the box about home); the chapter's figure uses the " +
              "thesis's " + thesis.join(" x ") + ". eps_d by Brent's method (as deltalib level2) on [" + interval.join(", ") +
-             "] deg; the curves sample " + samples + " values of eps.",
+             "] deg; the curves sample " + samples + " values of eps. The geometry sliders move in 0.01 cm steps, so they " +
+             "start from (" + [cfg.a, cfg.b, cfg.R, cfg.r].join(", ") + ") cm rounded to them.",
       height: 460,
       controls: [
         {name: "a", label: "a", unit: "cm", min: 5, max: 45, step: 0.01, value: cfg.a},
