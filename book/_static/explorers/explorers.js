@@ -57,7 +57,7 @@
       var cid = id + "-" + c.name;
       if (c.options) {
         var fs = el("fieldset", {"class": "deltalib-choice"});
-        fs.style.cssText = "border:none;padding:0;margin:0;display:flex;gap:0.6em;align-items:center;";
+        fs.style.cssText = "border:none;padding:0;margin:0;display:flex;flex-wrap:wrap;gap:0.2em 0.8em;align-items:center;";
         fs.appendChild(el("legend", {}, c.label));
         fs.lastChild.style.cssText = "float:left;padding:0;margin-right:0.4em;font-size:95%;";
         c.options.forEach(function (o, k) {
@@ -66,6 +66,7 @@
           if (o[0] === c.value) { inp.checked = true; }
           var lab = el("label", {"for": oid}, " " + o[1]);
           var span = el("span");
+          span.style.cssText = "display:inline-flex;align-items:center;gap:0.2em;white-space:nowrap;";
           span.appendChild(inp); span.appendChild(lab);
           fs.appendChild(span);
           inp.addEventListener("input", function () { self.read(); self.schedule(); });
