@@ -24,6 +24,7 @@ host fails the test), and:
 
 from __future__ import annotations
 
+import concurrent.futures
 import functools
 import http.server
 import os
@@ -106,19 +107,46 @@ def server():
     httpd.server_close()
 
 
+# Playwright's sync API allows one instance per thread, and test_book.py keeps its own for
+# the whole session: this module drives its browser from a thread of its own.
+_THREAD: dict = {}
+
+
+def _thread_browser():
+    if "browser" not in _THREAD:
+        from playwright.sync_api import sync_playwright
+
+        _THREAD["pw"] = sync_playwright().start()
+        _THREAD["browser"] = _THREAD["pw"].chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
+    return _THREAD["browser"]
+
+
+def _thread_close():
+    if "browser" in _THREAD:
+        _THREAD.pop("browser").close()
+        _THREAD.pop("pw").stop()
+
+
 @pytest.fixture(scope="module")
 def browser():
-    from playwright.sync_api import sync_playwright
-
+    """Stands for the browser; tests marked with :func:`_in_browser_thread` get the real one."""
     if not os.access(CHROMIUM, os.X_OK):
         pytest.fail(f"{CHROMIUM} not found: install Debian's chromium (make chromium)")
-    pw = sync_playwright().start()
-    b = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS)
-    try:
-        yield b
-    finally:
-        b.close()
-        pw.stop()
+    _THREAD["worker"] = concurrent.futures.ThreadPoolExecutor(max_workers=1, thread_name_prefix="deltalib-explorers")
+    yield "browser"
+    _THREAD["worker"].submit(_thread_close).result()
+    _THREAD.pop("worker").shutdown(wait=True)
+
+
+def _in_browser_thread(test):
+    """Run a test in the browser's thread, with the browser as its ``browser`` argument."""
+    @functools.wraps(test)
+    def run(*args, **kwargs):
+        def body():
+            kwargs["browser"] = _thread_browser()
+            return test(*args, **kwargs)
+        return _THREAD["worker"].submit(body).result()
+    return run
 
 
 @pytest.fixture(scope="module")
@@ -172,6 +200,7 @@ def _mounted(page, kind: str) -> str:
 
 
 @pytest.mark.parametrize("scheme", ["http", "file"])
+@_in_browser_thread
 def test_port_agrees_with_deltalib(scheme, server, browser, cases):
     from deltalib.book import port_cases
 
@@ -213,6 +242,7 @@ def _other_value(c: dict) -> float:
 
 @pytest.mark.parametrize("scheme", ["http", "file"])
 @pytest.mark.parametrize("docname", list(EXPLORERS))
+@_in_browser_thread
 def test_explorer(docname, scheme, server, browser):
     kind, target_ms = EXPLORERS[docname]
     p = _Page(browser, _url(server, scheme, docname))
@@ -328,6 +358,7 @@ def test_explorer(docname, scheme, server, browser):
 
 
 @pytest.mark.parametrize("docname", list(EXPLORERS))
+@_in_browser_thread
 def test_without_javascript(docname, server, browser):
     kind, _ = EXPLORERS[docname]
     p = _Page(browser, _url(server, "http", docname), javascript=False)
@@ -342,6 +373,7 @@ def test_without_javascript(docname, server, browser):
 
 
 @pytest.mark.parametrize("which", ["log10kappa", "kappa", "eta", "dx", "dy", "dz", "overall", "inv2", "invF", "ratio"])
+@_in_browser_thread
 def test_maps_agree_with_deltalib(which, server, browser):
     """The explorers' maps (deltalib.internal.planeMap) against deltalib on the same grid:
     the same points blank, and the values to 1e-9 (stiffness, condition numbers) or 1e-6
