@@ -126,20 +126,26 @@ def reduce_points(G, xs, ys, zs, from_axes, nj, check, kind, a, b, R, r, p0, p1,
         nx, nz = G.shape[0], G.shape[2]
     total = nx * nj * nz
     nout = 2 if kind == STIFFNESS else 4
+    # np.empty only: numba would run np.zeros or np.full as parallel loops of their own, and
+    # every parallel region wakes the sleeping threads (about 40 us each here)
     best = np.empty((nblocks, nout))
-    diag = np.zeros((nblocks, 2))
-    first = np.full((nblocks, 4), -1, np.int64)
-    fcode = np.zeros((nblocks, 4))
-    fmeas = np.zeros((nblocks, 4))
+    diag = np.empty((nblocks, 2))
+    first = np.empty((nblocks, 4), np.int64)
+    fcode = np.empty((nblocks, 4))
+    fmeas = np.empty((nblocks, 4))
     for blk in prange(nblocks):
+        for cls in range(4):
+            first[blk, cls] = -1
+            fcode[blk, cls] = 0.0
+            fmeas[blk, cls] = 0.0
         X, Y, Z = np.empty(CHUNK), np.empty(CHUNK), np.empty(CHUNK)
         V0, V1, V2, V3 = np.empty(CHUNK), np.empty(CHUNK), np.empty(CHUNK), np.empty(CHUNK)
         S, M = np.empty(CHUNK), np.empty(CHUNK)
         IDX = np.empty(CHUNK, np.int64)
-        if kind == STIFFNESS:
-            acc = np.array([-math.inf, math.inf])
-        else:
-            acc = np.zeros(4)
+        acc = np.empty(4)
+        acc[0] = -math.inf if kind == STIFFNESS else 0.0
+        acc[1] = math.inf if kind == STIFFNESS else 0.0
+        acc[2], acc[3] = 0.0, 0.0
         worst, big = 0.0, 0.0
         p = blk * total // nblocks
         end = (blk + 1) * total // nblocks
