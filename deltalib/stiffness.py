@@ -235,8 +235,9 @@ def grid_indices(geometry: Geometry, xs, ys, zs, *, k: float = 1.0, backend: str
                              f"got shape {v.shape}")
     k = _check_k(k)
     if _backend.select(backend) == "numba":
-        red = _backend.kernels().reduce_axes(STIFFNESS, *axes, *_abrr(geometry), k)
-        if len(red.status):
+        red = _backend.kernels().reduce_axes(STIFFNESS, *axes, *_abrr(geometry), k,
+                                             locate=invalid == "raise")
+        if red.bad:
             if invalid == "nan":
                 return np.nan, np.nan, False
             shape = tuple(v.size for v in axes)

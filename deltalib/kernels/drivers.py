@@ -111,15 +111,18 @@ def _reduce_chunk(kind, V0, V1, V2, V3, S, n, acc):
 
 
 @pjit
-def reduce_points(G, xs, ys, zs, from_axes, nj, check, kind, a, b, R, r, p0, p1, nblocks):
+def reduce_points(G, xs, ys, zs, from_axes, nj, check, kind, a, b, R, r, p0, p1, locate,
+                  nblocks):
     """Reduce ``kind`` over the points G[:, :nj] of a grid G (nx, ny, nz, 3), or with
     ``from_axes`` over xs x ys[:nj] x zs (G unused), skipping bad points.
 
-    ``check``: verify that row ny-1-j of G mirrors row j.  Returns per block: the reduced
-    values (nblocks, nvalues) (STIFFNESS: max kappa_s, min eta_s; ERRORS: the four maxima);
-    [mirror mismatch, largest coordinate]; and, per class of bad status (non-finite,
-    unreachable, singular, assembly), the first flat index (-1: none), its code and its
-    measure."""
+    ``check``: verify that row ny-1-j of G mirrors row j.  ``locate``: find the first bad
+    point of each class; without it a block stops at its first chunk holding a bad point
+    (for a caller that only needs to know whether every point is good).  Returns per block:
+    the reduced values (nblocks, nvalues) (STIFFNESS: max kappa_s, min eta_s; ERRORS: the
+    four maxima); [mirror mismatch, largest coordinate, number of bad points met]; and, per
+    class of bad status (non-finite, unreachable, singular, assembly), the first flat index
+    (-1: none), its code and its measure."""
     if from_axes:
         nx, nz = xs.shape[0], zs.shape[0]
     else:
@@ -129,7 +132,7 @@ def reduce_points(G, xs, ys, zs, from_axes, nj, check, kind, a, b, R, r, p0, p1,
     # np.empty only: numba would run np.zeros or np.full as parallel loops of their own, and
     # every parallel region wakes the sleeping threads (about 40 us each here)
     best = np.empty((nblocks, nout))
-    diag = np.empty((nblocks, 2))
+    diag = np.empty((nblocks, 3))
     first = np.empty((nblocks, 4), np.int64)
     fcode = np.empty((nblocks, 4))
     fmeas = np.empty((nblocks, 4))
@@ -146,7 +149,7 @@ def reduce_points(G, xs, ys, zs, from_axes, nj, check, kind, a, b, R, r, p0, p1,
         acc[0] = -math.inf if kind == STIFFNESS else 0.0
         acc[1] = math.inf if kind == STIFFNESS else 0.0
         acc[2], acc[3] = 0.0, 0.0
-        worst, big = 0.0, 0.0
+        worst, big, bad = 0.0, 0.0, 0.0
         p = blk * total // nblocks
         end = (blk + 1) * total // nblocks
         while p < end:
@@ -163,14 +166,18 @@ def reduce_points(G, xs, ys, zs, from_axes, nj, check, kind, a, b, R, r, p0, p1,
                         fcode[blk, 0] = _NF
                         fmeas[blk, 0] = math.nan
             eval_chunk(kind, X, Y, Z, n, a, b, R, r, p0, p1, V0, V1, V2, V3, S, M)
-            if _reduce_chunk(kind, V0, V1, V2, V3, S, n, acc) > 0.0:
-                if from_axes:
-                    axes_index(p, n, nj, ys.shape[0], nz, IDX)
-                _note_first(S, M, IDX, n, first, fcode, fmeas, blk)
+            nbad = _reduce_chunk(kind, V0, V1, V2, V3, S, n, acc)
             p += n
+            if nbad > 0.0:
+                bad += nbad
+                if not locate:
+                    break
+                if from_axes:
+                    axes_index(p - n, n, nj, ys.shape[0], nz, IDX)
+                _note_first(S, M, IDX, n, first, fcode, fmeas, blk)
         for j in range(nout):
             best[blk, j] = acc[j]
-        diag[blk, 0], diag[blk, 1] = worst, big
+        diag[blk, 0], diag[blk, 1], diag[blk, 2] = worst, big, bad
     return best, diag, first, fcode, fmeas
 
 
@@ -205,24 +212,25 @@ class Reduction:
     the maxima of dx, dy, dz and the overall error (ERRORS);
     ``status``, ``where``, ``measure``: the first bad point of each class met (code, flat
     index, measure), empty when every point is good; ``evaluated``: how many points were
-    evaluated (half a y-symmetric grid)."""
+    evaluated (half a y-symmetric grid); ``bad``: whether some point was bad."""
 
-    __slots__ = ("values", "status", "where", "measure", "evaluated")
+    __slots__ = ("values", "status", "where", "measure", "evaluated", "bad")
 
-    def __init__(self, values, status, where, measure, evaluated):
+    def __init__(self, values, status, where, measure, evaluated, bad):
         self.values, self.status, self.where = values, status, where
-        self.measure, self.evaluated = measure, evaluated
+        self.measure, self.evaluated, self.bad = measure, evaluated, bad
 
 
-def _result(kind, best, first, fcode, fmeas, evaluated) -> Reduction:
+def _result(kind, best, diag, first, fcode, fmeas, evaluated) -> Reduction:
     if kind == STIFFNESS:
         values = np.array([best[:, 0].max(), best[:, 1].min()])
     else:
         values = best.max(axis=0)
-    if first.max() < 0:  # every point good
-        return Reduction(values, _NO_AXIS, _NO_AXIS, _NO_AXIS, evaluated)
+    bad = bool(diag[:, 2].max() > 0.0) or bool(first[:, 0].max() >= 0)
+    if first.max() < 0:  # every point good, or not located
+        return Reduction(values, _NO_AXIS, _NO_AXIS, _NO_AXIS, evaluated, bad)
     has = first >= 0
-    return Reduction(values, fcode[has], first[has], fmeas[has], evaluated)
+    return Reduction(values, fcode[has], first[has], fmeas[has], evaluated, bad)
 
 
 def reduce_values(kind: int, points, a, b, R, r, p0, p1=0.0) -> Reduction:
@@ -236,24 +244,25 @@ def reduce_values(kind: int, points, a, b, R, r, p0, p1=0.0) -> Reduction:
         nj = (ny + 1) // 2 if half else ny
         total = G.shape[0] * nj * G.shape[2]
         best, diag, first, fcode, fmeas = reduce_points(
-            G, _NO_AXIS, _NO_AXIS, _NO_AXIS, False, nj, half, kind, *g, nblocks(total))
+            G, _NO_AXIS, _NO_AXIS, _NO_AXIS, False, nj, half, kind, *g, True, nblocks(total))
         if not half or first[:, 0].max() >= 0 or diag[:, 0].max() <= MIRROR_TOL * diag[:, 1].max():
             break
-    return _result(kind, best, first, fcode, fmeas, total)
+    return _result(kind, best, diag, first, fcode, fmeas, total)
 
 
-def reduce_axes(kind: int, xs, ys, zs, a, b, R, r, p0, p1=0.0) -> Reduction:
+def reduce_axes(kind: int, xs, ys, zs, a, b, R, r, p0, p1=0.0, *, locate: bool = True) -> Reduction:
     """Reduce ``kind`` over the grid xs x ys x zs (finite 1-D axes), generating its points
     chunk by chunk; flat indices are those of the grid (nx, ny, nz).  When ys mirrors
-    itself only ys[: (ny + 1) // 2] is evaluated."""
+    itself only ys[: (ny + 1) // 2] is evaluated.  ``locate=False``: only say whether some
+    point is bad (``bad``), stopping early (Level 1 needs no more of a design that has one)."""
     xs, ys, zs = (np.ascontiguousarray(v, dtype=np.float64) for v in (xs, ys, zs))
     ny = ys.shape[0]
     nj = (ny + 1) // 2 if axis_mirrored(ys) else ny
     total = xs.shape[0] * nj * zs.shape[0]
     g = (float(a), float(b), float(R), float(r), float(p0), float(p1))
-    best, _, first, fcode, fmeas = reduce_points(
-        _NO_GRID, xs, ys, zs, True, nj, False, kind, *g, nblocks(total))
-    return _result(kind, best, first, fcode, fmeas, total)
+    best, diag, first, fcode, fmeas = reduce_points(
+        _NO_GRID, xs, ys, zs, True, nj, False, kind, *g, bool(locate), nblocks(total))
+    return _result(kind, best, diag, first, fcode, fmeas, total)
 
 
 def mirror_rows(points, a, b, R, r) -> int:
