@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from deltalib import Geometry, InputError, UnreachableError
-from deltalib.stiffness import grid_indices, workspace_indices
+from deltalib.stiffness import grid_indices, stiffness_indices, workspace_indices
 
 G = Geometry(a=39.9863, b=79.9235, R=10.0166, r=9.9834)
 
@@ -51,3 +51,26 @@ def test_bad_axes_are_rejected():
         grid_indices(G, xs, np.array([]), zs)
     with pytest.raises(InputError, match="axis z"):
         grid_indices(G, xs, ys, np.array([G.home[2], np.nan]))
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_masked_mode_flags_exactly_the_designs_with_a_bad_point(backend):
+    # Level 1's use: many random designs, some with grid points outside W; the compiled
+    # path stops at the first bad chunk of each block, so check that it flags the same
+    # designs as a point-by-point evaluation of the built grid, with the same figures
+    rng = np.random.default_rng(12)
+    axes = _axes(np.array([0.0, 0.0, 80.0]), n=(14, 12, 9))
+    grid = _grid(axes)
+    flagged = 0
+    for _ in range(25):
+        g = Geometry(a=rng.uniform(5, 45), b=rng.uniform(55, 95), R=rng.uniform(10, 20),
+                     r=rng.uniform(5, 10))
+        kappa, eta, valid = stiffness_indices(g, grid, invalid="nan", backend="numpy")
+        k, e, ok = grid_indices(g, *axes, backend=backend, invalid="nan")
+        assert ok == bool(valid.all())
+        if ok:
+            np.testing.assert_allclose((k, e), (kappa.max(), eta.min()), rtol=1e-12)
+        else:
+            flagged += 1
+            assert np.isnan(k) and np.isnan(e)
+    assert 0 < flagged < 25
