@@ -32,7 +32,7 @@ from .kinematics import fk, ik
 from .stiffness import stiffness_indices
 from .workspace import box_check
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "parse_args"]
 
 
 class CLIError(Exception):
@@ -368,10 +368,16 @@ def _join_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    """The parsed command line ``argv`` (without the program name), as :func:`main` reads it;
+    bad input raises :class:`CLIError` with the one-line message."""
+    return build_parser().parse_args(_join_negative_values(list(argv)))
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        args = build_parser().parse_args(_join_negative_values(argv))
+        args = parse_args(argv)
         out, text = args.func(args)
     except SystemExit as exc:  # --help
         return int(exc.code or 0)

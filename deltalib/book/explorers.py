@@ -5,7 +5,7 @@ explorer's root element (class ``deltalib-explorer``, ``data-explorer`` naming t
 ``data-config`` its defaults as JSON) and a small loader script.  The loader finds the
 book's ``_static`` folder from Sphinx's own ``documentation_options.js`` tag (so it works at
 any page depth, over http and from ``file://``), loads the vendored plotly.js (shared with
-:func:`deltalib.plots.show`), then ``_static/explorers/deltalib.js`` (the JavaScript port of
+:func:`deltalib.book.figures.show`), then ``_static/explorers/deltalib.js`` (the JavaScript port of
 the core) and ``_static/explorers/explorers.js`` (the explorers' interface), all as classic
 scripts, and mounts every explorer of the page.  The root stays hidden until then, so
 with JavaScript disabled the page shows the chapter's static figures and a note instead.
@@ -36,7 +36,7 @@ __all__ = ["kinematics", "stiffness", "error", "level2", "explorer_html"]
 
 _KINDS = ("kinematics", "stiffness", "error", "level2")
 
-# Loads plotly.js (once per page, the same promise as deltalib.plots.show uses), then the
+# Loads plotly.js (once per page, the same promise as deltalib.book.figures.show uses), then the
 # port and the explorers, then mounts every explorer of the page.  %(fallback)s is the
 # _static folder relative to a chapter page, for pages without Sphinx's script tag.
 _LOADER_JS = r"""

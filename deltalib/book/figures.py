@@ -16,6 +16,19 @@ import html as _html
 import itertools as _itertools
 import json as _json
 
+import numpy as np
+import plotly.graph_objects as go
+import plotly.io as pio
+from plotly.subplots import make_subplots
+
+from ..accuracy import CORNERS, _fk_in_mode_of
+from ..errors import InputError
+from ..geometry import as_points, E, F
+from ..kinematics import ik
+from ..stiffness import ellipsoid
+from ..workspace import h, workspace_field
+
+
 __all__ = [
     "figure_bundle",
     "show",
@@ -83,8 +96,6 @@ _LOADER_JS = """
 
 
 def _html_for(fig, div_id: str, config: dict) -> str:
-    import plotly.io as pio
-
     spec = pio.to_json(fig, validate=False, remove_uids=False)
     # keep "</script>" and friends out of the inline script
     spec = spec.replace("</", "<\\/").replace("<!--", "<\\!--")
@@ -108,8 +119,6 @@ def figure_bundle(fig, *, config: dict | None = None) -> dict:
 
     ``config``: plotly.js config entries added to the defaults (responsive, no logo).
     Used by :func:`show` and by the widgets' output areas."""
-    import plotly.io as pio
-
     cfg = {"responsive": True, "displaylogo": False, **(config or {})}
     spec = pio.to_json(fig, validate=False)
     # deterministic id: same notebook, same outputs (unique per page via the counter)
@@ -133,8 +142,6 @@ def show(fig, *, config: dict | None = None) -> None:
 # --- the bi-level design (chapters 5-6) ------------------------------------------------
 def _box_edges(size, center):
     """x, y, z lists (None-separated) of the 12 edges of an axis-aligned box."""
-    import numpy as np
-
     lo = np.asarray(center, float) - np.asarray(size, float) / 2
     hi = lo + np.asarray(size, float)
     c = [[(hi if (k >> j) & 1 else lo)[j] for j in range(3)] for k in range(8)]
@@ -153,8 +160,6 @@ def pareto_front(eta_W, kappa_W, *, selected=None, thesis=None, title=None):
 
     ``selected``: index of the member to highlight; ``thesis``: optional (eta, kappa)
     pairs of Table 6-4, drawn on a second y axis because their scale differs."""
-    import plotly.graph_objects as go
-
     fig = go.Figure()
     fig.add_trace(go.Scatter(x=list(eta_W), y=list(kappa_W), mode="markers+lines",
                              name="our Pareto set", marker=dict(size=9),
@@ -177,8 +182,6 @@ def pareto_front(eta_W, kappa_W, *, selected=None, thesis=None, title=None):
 def workspace_and_box(geometry, box, center=None, *, n: int = 45, title=None):
     """The workspace W (zero isosurface of workspace_field) with the prescribed box W_P
     drawn inside it (cf. thesis Fig. 6-3); z points down, as in the thesis."""
-    import plotly.graph_objects as go
-
     center = geometry.home if center is None else center
     fig = go.Figure()
     fig.add_trace(_workspace_isosurface(geometry, n))  # the zero level of max_i h_i
@@ -192,9 +195,6 @@ def workspace_and_box(geometry, box, center=None, *, n: int = 45, title=None):
 
 def grid_convergence(counts, kappa_W, eta_W, *, chosen=None):
     """kappa_s^W and eta_s^W against the number of grid points of W_P (two panels)."""
-    import plotly.graph_objects as go
-    from plotly.subplots import make_subplots
-
     fig = make_subplots(rows=1, cols=2, subplot_titles=("stiffness index kappa_s^W",
                                                         "condition index eta_s^W"))
     fig.add_trace(go.Scatter(x=list(counts), y=list(kappa_W), mode="lines+markers", name="kappa_W"), 1, 1)
@@ -211,9 +211,6 @@ def grid_convergence(counts, kappa_W, eta_W, *, chosen=None):
 def level2_curves(eps_deg, errors, targets, *, eps_d_deg=None, roots_deg=None, title=None):
     """f_i(eps) = (largest error along axis i over W_P) - target_i against eps
     (cf. thesis Fig. 6-4), with the roots and eps_d marked."""
-    import numpy as np
-    import plotly.graph_objects as go
-
     f = np.asarray(errors, float) - np.asarray(targets, float)
     fig = go.Figure()
     for i, name in enumerate(("f_1 (x)", "f_2 (y)", "f_3 (z)")):
@@ -234,8 +231,6 @@ def level2_curves(eps_deg, errors, targets, *, eps_d_deg=None, roots_deg=None, t
 
 def worst_error_locations(points, values, box, center, *, labels=("x", "y", "z")):
     """Where in W_P each axis's largest error sits: markers inside the box wireframe."""
-    import plotly.graph_objects as go
-
     fig = go.Figure()
     xs, ys, zs = _box_edges(box, center)
     fig.add_trace(go.Scatter3d(x=xs, y=ys, z=zs, mode="lines", line=dict(color="grey", width=3),
@@ -253,9 +248,6 @@ def worst_error_locations(points, values, box, center, *, labels=("x", "y", "z")
 def design_members_figure(members, eps_deg, curves, targets):
     """Static explorer of the cascade: a slider over Pareto members, each step showing
     that member's f_i(eps) curves and eps_d (precomputed ``curves[k]``, shape (n, 3))."""
-    import numpy as np
-    import plotly.graph_objects as go
-
     targets = np.asarray(targets, float)
     fig = go.Figure()
     steps = []
@@ -301,15 +293,8 @@ def robot_points(geometry, point, *, width: float | None = None):
     C_i -/+ w f_i with half-width w (default r/3; the thesis gives no value, it only sets
     the drawing).  Raises :class:`deltalib.errors.UnreachableError` outside W.
     """
-    import numpy as np
-
-    from ..geometry import E, F, as_points
-    from ..kinematics import ik
-
     P = as_points(point, "point")
     if P.shape != (3,):
-        from ..errors import InputError
-
         raise InputError(f"point must be one (x, y, z); got shape {P.shape}")
     theta = ik(geometry, P)
     w = geometry.r / 3.0 if width is None else float(width)
@@ -324,8 +309,6 @@ def robot_points(geometry, point, *, width: float | None = None):
 
 def _robot_trace_data(geometry, point):
     """Data of the six robot traces (see :func:`robot_traces`), as a list of dicts."""
-    import numpy as np
-
     k = robot_points(geometry, point)
     A, B, B2, C2, P = k["A"], k["B"], k["B2"], k["C2"], k["P"]
     base = [(A[i], A[(i + 1) % 3]) for i in range(3)] + [(B2[i, 0] - B[i] + A[i], B2[i, 1] - B[i] + A[i]) for i in range(3)]
@@ -346,8 +329,6 @@ def _robot_trace_data(geometry, point):
 def robot_traces(geometry, point):
     """Plotly traces of the robot at ``point``: base with joint axes, proximal links with
     the elbow bars, the distal parallelograms, the platform, the joints and P."""
-    import plotly.graph_objects as go
-
     data = _robot_trace_data(geometry, point)
     styles = [("base", dict(color="#444", width=7)), ("proximal links a", dict(color="#1f77b4", width=9)),
               ("distal parallelograms b", dict(color="#ff7f0e", width=4)),
@@ -373,9 +354,6 @@ def _robot_scene(geometry, extent=None):
 
 def robot_figure(geometry, point, *, title=None):
     """The robot drawn at end-effector position ``point`` (cf. thesis Figs. 2-1 and 2-2)."""
-    import numpy as np
-    import plotly.graph_objects as go
-
     fig = go.Figure(robot_traces(geometry, point))
     th = np.rad2deg(robot_points(geometry, point)["theta"])
     fig.update_layout(title=title or (f"P = ({point[0]:.4g}, {point[1]:.4g}, {point[2]:.4g}), theta = ("
@@ -388,9 +366,6 @@ def robot_figure(geometry, point, *, title=None):
 def robot_path_slider(geometry, points, *, labels=None, title=None):
     """The robot at each of ``points`` (m, 3), one slider step per point (frames precomputed,
     so the slider works in the static book).  ``labels``: slider step labels."""
-    import numpy as np
-    import plotly.graph_objects as go
-
     points = np.asarray(points, float)
     labels = labels if labels is not None else [str(k) for k in range(len(points))]
     frames, steps = [], []
@@ -413,10 +388,6 @@ def robot_path_slider(geometry, points, *, labels=None, title=None):
 
 
 def _workspace_isosurface(geometry, n, name="W", visible=True):
-    import plotly.graph_objects as go
-
-    from ..workspace import workspace_field
-
     pts, field = workspace_field(geometry, n)
     f4 = lambda v: v.ravel().astype("float32")  # half the bytes; ample for a drawing
     return go.Isosurface(x=f4(pts[..., 0]), y=f4(pts[..., 1]), z=f4(pts[..., 2]),
@@ -431,8 +402,6 @@ def workspace_presets(geometries, labels, *, box=None, n: int = 31, title=None):
 
     ``box``: optional (LX, LY, LZ), drawn about each design's home position.
     """
-    import plotly.graph_objects as go
-
     traces, per = [], 2 if box is not None else 1
     for k, (g, lab) in enumerate(zip(geometries, labels)):
         traces.append(_workspace_isosurface(g, n, name=f"W, {lab}", visible=(k == 0)))
@@ -458,8 +427,6 @@ def workspace_presets(geometries, labels, *, box=None, n: int = 31, title=None):
 
 def _level_zero(x, y, values, name, color, dash=None):
     """A contour line at level 0 of ``values`` (rows along y), for W's boundary."""
-    import plotly.graph_objects as go
-
     return go.Contour(x=x, y=y, z=values.astype("float32"), showscale=False, name=name,
                       contours=dict(start=0.0, end=0.0, size=1.0, coloring="none"),
                       line=dict(color=color, width=3, dash=dash), showlegend=True, hoverinfo="skip")
@@ -469,11 +436,6 @@ def workspace_slice(geometry, z, *, printed=None, n: int = 121, title=None):
     """Horizontal section z = const of W: the curve max_i h_i = 0, which bounds the points
     where IK is solvable, and (if ``printed`` is given, a function h(geometry, points) ->
     (..., 3)) the curve max_i printed_i = 0 of that formula."""
-    import numpy as np
-    import plotly.graph_objects as go
-
-    from ..workspace import h
-
     ext = max(geometry.R, geometry.r) + geometry.a + geometry.b
     xs = np.linspace(-ext, ext, n)
     X, Y = np.meshgrid(xs, xs, indexing="xy")
@@ -494,9 +456,6 @@ def workspace_slice(geometry, z, *, printed=None, n: int = 121, title=None):
 def _heatmap(x, y, values, *, colorbar_title, zmin=None, zmax=None, colorscale="Viridis",
              hover="value"):
     """A heatmap trace of a map values[ix, iy] on the grid (x, y); NaN (outside W) blank."""
-    import numpy as np
-    import plotly.graph_objects as go
-
     v = np.asarray(values, float).T  # plotly rows are y; NaN is drawn as a gap
     # float32 keeps 7 digits for the colours and halves the page size of the book
     zz = np.where(np.isfinite(v), v, np.nan).astype(np.float32)
@@ -517,8 +476,6 @@ def plane_map(x, y, values, *, title, colorbar_title, zmin=None, zmax=None,
               colorscale="Viridis", height=520):
     """One map on a plane z = const (cf. thesis Figs. 3-4, 4-2 to 4-7): values[ix, iy]
     on the grid of :func:`deltalib.accuracy.plane_points`, NaN outside W."""
-    import plotly.graph_objects as go
-
     fig = go.Figure(_heatmap(x, y, values, colorbar_title=colorbar_title, zmin=zmin, zmax=zmax,
                              colorscale=colorscale, hover=colorbar_title))
     return _map_layout(fig, title, height)
@@ -530,9 +487,6 @@ def plane_map_slider(frames, labels, *, title, colorbar_title, slider_prefix, zm
 
     ``frames``: list of (x, y, values) on each frame's grid; ``labels``: slider labels.
     The colour range is shared by all frames (from ``zmin``/``zmax`` or the data)."""
-    import numpy as np
-    import plotly.graph_objects as go
-
     if zmin is None:
         zmin = float(min(np.nanmin(v) for _, _, v in frames))
     if zmax is None:
@@ -552,11 +506,6 @@ def plane_map_slider(frames, labels, *, title, colorbar_title, slider_prefix, zm
 def stiffness_ellipsoid_figure(geometry, point, *, k: float = 1.0, n: int = 40, title=None):
     """The stiffness ellipsoid at one pose (cf. thesis Fig. 3-5): semi-axes sigma_1..3
     (eigenvalues of K) along the principal directions, drawn in 3-D with its axes."""
-    import numpy as np
-    import plotly.graph_objects as go
-
-    from ..stiffness import ellipsoid
-
     ax, V = ellipsoid(geometry, point, k=k)
     u, v = np.meshgrid(np.linspace(0, 2 * np.pi, n), np.linspace(0, np.pi, n // 2))
     sphere = np.stack([np.cos(u) * np.sin(v), np.sin(u) * np.sin(v), np.cos(v)], axis=-1)
@@ -586,13 +535,6 @@ def input_output_region(geometry, point, eps_rad, *, n: int = 9, title=None):
     about theta_0) and the output region it maps to (task space, about P_0), side by side
     (cf. thesis Fig. 4-1).  The output region is forward kinematics of an n^3 sample of the
     input box; the corners' images are marked."""
-    import numpy as np
-    import plotly.graph_objects as go
-    from plotly.subplots import make_subplots
-
-    from ..accuracy import CORNERS, _fk_in_mode_of
-    from ..kinematics import ik
-
     P0 = np.asarray(point, float)
     theta0 = ik(geometry, P0)
     s = np.linspace(-1.0, 1.0, n)
@@ -628,8 +570,6 @@ def input_output_region(geometry, point, eps_rad, *, n: int = 9, title=None):
 
 def mesh_study_figure(nodes, deflection_mm, *, title=None):
     """Maximum end-point deflection against mesh size (thesis Table 3-3)."""
-    import plotly.graph_objects as go
-
     fig = go.Figure(go.Scatter(x=list(nodes), y=list(deflection_mm), mode="lines+markers",
                                name="Table 3-3"))
     fig.update_layout(title=title or "Mesh study of thesis Table 3-3",
@@ -642,11 +582,6 @@ def workspace_section(geometry, *, y: float = 0.0, boxes=(), points=(), n: int =
     """Vertical section y = const of W (the x-z plane through the axis by default): the
     curve max_i h_i = 0, the x-z outlines of boxes given as (label, size, center), and
     marked points given as (label, (x, y, z)).  z points down."""
-    import numpy as np
-    import plotly.graph_objects as go
-
-    from ..workspace import h
-
     ext = max(geometry.R, geometry.r) + geometry.a + geometry.b
     xs = np.linspace(-ext, ext, n)
     zs = np.linspace(0.0, geometry.a + geometry.b, n)
@@ -689,9 +624,6 @@ def paving_slices(paving, levels, *, axis: int = 2, title=None):
     """Sections of a SIVIA paving (:func:`deltalib.interval.certify_box`) by the planes
     coordinate[axis] = level, one slider step per level: the boxes cut by the plane,
     green proved inside W, amber undecided, red proved outside.  Works without a kernel."""
-    import numpy as np
-    import plotly.graph_objects as go
-
     names = "xyz"
     i, j = [k for k in range(3) if k != axis]
     fig = go.Figure()
@@ -722,9 +654,6 @@ def paving_slices(paving, levels, *, axis: int = 2, title=None):
 def paving_3d(paving, *, keys=("boundary", "outside"), title=None):
     """The boxes of a paving as 3-D meshes (default: undecided and proved-outside boxes;
     the inner boxes fill the rest), with the outline of W_P.  z down, as in the thesis."""
-    import numpy as np
-    import plotly.graph_objects as go
-
     faces = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
                       [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
     bits = np.array([[(k >> 2) & 1, (k >> 1) & 1, k & 1] for k in range(8)])
@@ -759,9 +688,6 @@ def certified_leaves(cert, *, targets=None, title=None):
     """Sub-boxes of the accuracy branch and bound (:func:`deltalib.interval.certify_accuracy`)
     drawn at their centres, sized by width and coloured by their guaranteed bound
     (max over axes of bound / target, or of the bound itself): where the bisection had to go."""
-    import numpy as np
-    import plotly.graph_objects as go
-
     c = cert.leaves.mean(axis=1)
     w = (cert.leaves[:, 1] - cert.leaves[:, 0]).max(axis=1)
     if targets is not None:
@@ -783,8 +709,6 @@ def certified_leaves(cert, *, targets=None, title=None):
 
 def cost_bars(labels, seconds, work, *, title=None):
     """Wall time of each method on a log axis, annotated with its work (boxes, points)."""
-    import plotly.graph_objects as go
-
     fig = go.Figure(go.Bar(x=list(labels), y=list(seconds), text=list(work), textposition="outside"))
     fig.update_layout(title=title or "Wall time, same design, same machine, one run",
                       yaxis=dict(type="log", title="seconds"), height=460)

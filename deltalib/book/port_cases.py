@@ -24,13 +24,16 @@ it; both are shared by the browser test and the unit test of this module.
 
 from __future__ import annotations
 
-import argparse
 import math
 
 import numpy as np
 
 from .. import casestudy, cli
 from ..errors import DeltaError
+from ..geometry import Geometry
+from ..kinematics import fk
+from ..workspace import box_check, h
+
 
 __all__ = ["generate", "answer", "agree", "tolerances", "KINDS", "NEAR_BOUNDARY"]
 
@@ -49,8 +52,19 @@ def tolerances() -> dict:
     return {"ik": 1e-9, "fk": 1e-9, "stiffness": 1e-9, "workspace": 1e-9, "error": 1e-6, "level2": 1e-6}
 
 
-def _ns(G, **kw) -> argparse.Namespace:
-    return argparse.Namespace(a=G["a"], b=G["b"], R=G["R"], r=G["r"], **kw)
+def _cli(command: str, G: dict, **options) -> dict:
+    """Run one sub-command through the command line's own parser (its defaults, its
+    checks) and return its JSON object.  Floats are passed as their repr, which reads
+    back exactly; None options are left out."""
+    argv = [command] + [x for k in ("a", "b", "R", "r") for x in (f"--{k}", repr(float(G[k])))]
+    for name, value in options.items():
+        if value is None:
+            continue
+        text = ",".join(repr(v) for v in value) if isinstance(value, (list, tuple)) else repr(value)
+        argv += [f"--{name.replace('_', '-')}", text]
+    args = cli.parse_args(argv)
+    out, _ = args.func(args)
+    return out
 
 
 def answer(fn: str, args: list) -> dict:
@@ -59,28 +73,25 @@ def answer(fn: str, args: list) -> dict:
     G = args[0]
     try:
         if fn == "ik":
-            out, _ = cli.cmd_ik(_ns(G, point=args[1]))
+            out = _cli("ik", G, point=args[1])
         elif fn == "fk":
-            out, _ = cli.cmd_fk(_ns(G, theta_deg=args[1]))
+            out = _cli("fk", G, theta_deg=args[1])
         elif fn == "workspace":
-            out, _ = cli.cmd_workspace(_ns(G, box=args[1], center=args[2]))
+            out = _cli("workspace", G, box=args[1], center=args[2])
         elif fn == "stiffness":
-            out, _ = cli.cmd_stiffness(_ns(G, point=args[1], k=args[2]))
+            out = _cli("stiffness", G, point=args[1], k=args[2])
         elif fn == "error":
-            out, _ = cli.cmd_error(_ns(G, point=args[1], eps_deg=args[2]))
+            out = _cli("error", G, point=args[1], eps_deg=args[2])
         elif fn == "level2":
             opts = args[3]
-            out, _ = cli.cmd_level2(_ns(G, box=args[1], accuracy=args[2], center=opts.get("center"),
-                                        grid=opts["grid"], eps_deg=opts["eps_deg"]))
+            out = _cli("level2", G, box=args[1], accuracy=args[2], center=opts.get("center"),
+                       grid=opts["grid"], eps_deg=opts["eps_deg"])
         else:
             raise ValueError(f"unknown function {fn!r}")
     except (DeltaError, cli.CLIError) as exc:
         return {"error": str(exc)}
     res = {"expect": out}
     if fn == "workspace":
-        from ..geometry import Geometry
-        from ..workspace import box_check
-
         g = Geometry(**G)
         chk = box_check(g, args[1], g.home if args[2] is None else args[2])
         res["meta"] = {"worst_h": float(chk.worst_h), "scale": (g.a + g.b) ** 4}
@@ -103,9 +114,6 @@ def _home(G) -> list:
 
 def _reachable_point(rng, G) -> list:
     """A point of W: FK of random actuated angles (retry until the legs assemble)."""
-    from ..geometry import Geometry
-    from ..kinematics import fk
-
     g = Geometry(**G)
     while True:
         th = np.radians(rng.uniform(-35, 65, 3))
@@ -148,8 +156,6 @@ def generate(n: int = 1000, seed: int = 2026) -> list[dict]:
         cases.append(_case("workspace", [G, size, center]))
     # boxes that touch the boundary of W: the edge scale bisected on deltalib's box_inside,
     # then the last inside and the first outside box (a pair per draw)
-    from ..geometry import Geometry
-    from ..workspace import box_check
 
     for _ in range(count["boundary"]):
         G = _geometry(rng)
@@ -206,9 +212,6 @@ def _rel(x, y, scale) -> float:
 
 def _check_outside(case: dict, point) -> str | None:
     """The port's outside point must lie in the box and outside W (by deltalib's h_i)."""
-    from ..geometry import Geometry
-    from ..workspace import h
-
     G, size, center = case["args"][:3]
     g = Geometry(**G)
     c = np.asarray(g.home if center is None else center, float)

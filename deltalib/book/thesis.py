@@ -44,9 +44,13 @@ import math
 import numpy as np
 
 from .. import casestudy
+from ..design import dominates
 from ..errors import DeltaError
-from ..geometry import PHI, Geometry, as_angles, as_points
+from ..geometry import as_angles, as_points, Geometry, PHI
 from ..kinematics import fk, ik
+from ..stiffness import workspace_indices
+from ..workspace import box_check, box_grid
+
 
 __all__ = [
     "appendix_point", "appendix_plane", "appendix_jacobian", "appendix_indices",
@@ -141,8 +145,6 @@ def table_6_4_readings(grid=casestudy.GRID, box=casestudy.BOX, *, center: str = 
     """
     if center not in ("home", "appendix"):
         raise DeltaError(f"center={center!r}: choose 'home' or 'appendix'")
-    from ..stiffness import workspace_indices
-    from ..workspace import box_check, box_grid
 
     out = []
     for (c1, c2, c3, c4), _ in casestudy.TABLE_6_4:
@@ -165,8 +167,6 @@ def table_6_4_readings(grid=casestudy.GRID, box=casestudy.BOX, *, center: str = 
 def dominated_rows(pairs, *, maximise_eta: bool):
     """Indices of the (eta, kappa) pairs dominated by another pair, with kappa minimised
     and eta maximised (``maximise_eta=True``) or minimised (the thesis's wording)."""
-    from ..design import dominates
-
     F = [((-e if maximise_eta else e), k) for e, k in pairs]
     return [i for i, fi in enumerate(F) if any(dominates(fj, fi) for j, fj in enumerate(F) if j != i)]
 

@@ -6,7 +6,24 @@ precomputed plotly figures of the same chapter instead.
 
 from __future__ import annotations
 
+from contextlib import nullcontext
+import importlib.util
+import time
+
+import numpy as np
+import plotly.graph_objects as go
+
 from .. import casestudy
+from ..accuracy import first_order_error, geometric_error, inverse_condition, plane_points
+from ..design import DesignError, error_curves, level2, prescribed_points
+from ..errors import DeltaError
+from ..geometry import Geometry
+from ..interval import certify_box
+from ..kinematics import ik
+from ..stiffness import stiffness_indices
+from ..workspace import box_check
+from .figures import (figure_bundle, level2_curves, paving_slices, plane_map, _robot_scene,
+                      _robot_trace_data, robot_traces, _workspace_isosurface)
 
 
 # --- the bi-level design (chapters 5-6) ------------------------------------------------
@@ -19,10 +36,6 @@ def design_explorer(members, *, box=casestudy.BOX, center=None, grid=(20, 20, 10
     coarser than the thesis's so that it answers within a second).
     """
     import ipywidgets as W
-    import numpy as np
-
-    from ..design import DesignError, error_curves, level2, prescribed_points
-    from ..geometry import Geometry
 
     geoms = [m if isinstance(m, Geometry) else m.geometry for m in members]
     labels = [(f"{k + 1}: a={g.a:.2f} b={g.b:.2f} R={g.R:.2f} r={g.r:.2f}", k) for k, g in enumerate(geoms)]
@@ -36,8 +49,6 @@ def design_explorer(members, *, box=casestudy.BOX, center=None, grid=(20, 20, 10
     cache = {}
 
     def update(*_):
-        from .figures import figure_bundle, level2_curves
-
         k = pick.value
         g = geoms[k]
         tg = np.array([s.value for s in sliders])
@@ -73,17 +84,7 @@ def kinematics_explorer(geometry=None, point=None, *, n_workspace: int = 21):
     geometries that cannot assemble are reported in the message line; nothing is drawn
     for them.  Returns the widget.
     """
-    import importlib.util
-    from contextlib import nullcontext
-
     import ipywidgets as W
-    import numpy as np
-    import plotly.graph_objects as go
-
-    from ..errors import DeltaError
-    from ..geometry import Geometry
-    from ..kinematics import ik
-    from .figures import _robot_scene, _robot_trace_data, _workspace_isosurface, robot_traces
 
     g0 = geometry or Geometry(a=30.0, b=70.0, R=20.0, r=10.0)
     p0 = np.asarray(g0.home if point is None else point, float)
@@ -114,7 +115,6 @@ def kinematics_explorer(geometry=None, point=None, *, n_workspace: int = 21):
 
     def render():
         if not live:  # replace the output area's content directly (no output capture)
-            from .figures import figure_bundle
 
             area.outputs = ({"output_type": "display_data", "data": figure_bundle(fig), "metadata": {}},)
 
@@ -177,13 +177,7 @@ def _geometry_sliders(a=30.0, b=70.0, R=20.0, r=10.0):
 def _map_explorer(quantities, compute, extra, *, title, n):
     """Shared body of the map explorers: geometry sliders + ``extra`` widgets, a
     quantity dropdown, the map redrawn on each change with its computing time."""
-    import time
-
     import ipywidgets as W
-    import numpy as np
-
-    from ..errors import DeltaError
-    from ..geometry import Geometry
 
     geo = _geometry_sliders()
     pick = W.Dropdown(options=list(quantities), value=list(quantities)[0], description="map")
@@ -193,9 +187,6 @@ def _map_explorer(quantities, compute, extra, *, title, n):
     plot = W.Output()
 
     def update(*_):
-        from ..accuracy import plane_points
-        from .figures import figure_bundle, plane_map
-
         try:
             g = Geometry(a=geo[0].value, b=geo[1].value, R=geo[2].value, r=geo[3].value)
             t0 = time.perf_counter()
@@ -223,10 +214,6 @@ def _map_explorer(quantities, compute, extra, *, title, n):
 def stiffness_explorer(*, n: int = 224):
     """Stiffness index kappa_s and condition index eta_s (thesis section 3.2) on a plane
     z = const, live over a, b, R, r and z; n x n points (224^2 = 50,176 by default)."""
-    import numpy as np
-
-    from ..stiffness import stiffness_indices
-
     quantities = {"stiffness index kappa_s": "kappa_s", "log10 kappa_s": "log10 kappa_s",
                   "condition index eta_s": "eta_s"}
 
@@ -244,9 +231,6 @@ def error_explorer(*, n: int = 224):
     indices and the first-order/geometric ratio on a plane z = const, live over a, b, R,
     r, eps and z; n x n points."""
     import ipywidgets as W
-    import numpy as np
-
-    from ..accuracy import first_order_error, geometric_error, inverse_condition
 
     quantities = {"overall error": "overall", "dx": "dx", "dy": "dy", "dz": "dz",
                   "inverse condition number (2-norm)": "1/kappa_2",
@@ -276,9 +260,6 @@ def paving_explorer(*, box=casestudy.BOX):
     (:func:`deltalib.interval.certify_box`) with the paving's section at that height."""
     import ipywidgets as W
 
-    from ..errors import DeltaError
-    from ..geometry import Geometry
-
     geo = _geometry_sliders(a=39.2, b=56.2, R=16.1, r=5.4)
     tol = W.Dropdown(options=[4.0, 2.0, 1.0, 0.5], value=2.0, description="width (cm)")
     frac = W.FloatSlider(value=0.0, min=0.0, max=1.0, step=0.05, description="section",
@@ -287,10 +268,6 @@ def paving_explorer(*, box=casestudy.BOX):
     plot = W.Output()
 
     def update(*_):
-        from ..interval import certify_box
-        from .figures import figure_bundle, paving_slices
-        from ..workspace import box_check
-
         try:
             g = Geometry(a=geo[0].value, b=geo[1].value, R=geo[2].value, r=geo[3].value)
             chk = box_check(g, box)
