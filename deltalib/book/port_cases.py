@@ -230,7 +230,8 @@ def agree(case: dict, got: dict) -> str | None:
     Agreement: refusals match refusals; ik and fk to 1e-9 of the largest component
     (angles, coordinates); stiffness to 1e-9 relative per index; error to 1e-6 relative
     to the overall error (dx, dy, dz and overall); level2 to 1e-6 relative per root,
-    ``None`` roots in the same places; workspace: ``corners_inside`` equal,
+    ``None`` roots in the same places, the same limiting axis, model and number of notes;
+    workspace: ``corners_inside`` equal,
     ``box_inside`` equal unless deltalib's largest h_i is within :data:`NEAR_BOUNDARY`
     of zero, and ``outside_point`` given exactly when the box is not inside.
     """
@@ -257,6 +258,9 @@ def agree(case: dict, got: dict) -> str | None:
     if fn == "level2":
         if [r is None for r in val["roots_deg"]] != [r is None for r in exp["roots_deg"]]:
             return f"roots {val['roots_deg']} vs {exp['roots_deg']}"
+        if (val["axis"], val["model"], len(val["notes"])) != (exp["axis"], exp["model"], len(exp["notes"])):
+            return (f"axis, model, notes {val['axis']}, {val['model']}, {val['notes']} vs "
+                    f"{exp['axis']}, {exp['model']}, {exp['notes']}")
         pairs = [(val["eps_d_deg"], exp["eps_d_deg"])] + [
             (a, b) for a, b in zip(val["roots_deg"], exp["roots_deg"]) if b is not None]
         err = max(_rel(a, b, b) for a, b in pairs)

@@ -13,7 +13,7 @@
  *   workspace(G, box, center) -> {corners_inside, box_inside, outside_point}
  *   stiffness(G, P, k = 1)  -> {stiffness_index, condition_index}  (section 3.2)
  *   error(G, P, eps_deg)    -> {dx, dy, dz, overall}            (Algorithm 1)
- *   level2(G, box, accuracy, {center, grid, eps_deg}) -> {eps_d_deg, roots_deg}
+ *   level2(G, box, accuracy, {center, grid, eps_deg}) -> {eps_d_deg, roots_deg, axis, notes, model}
  *
  * Bad input throws an Error whose message names the problem and the value.
  *
@@ -600,7 +600,7 @@
     geometry(G);
     triple(accuracy, "accuracy targets", "dx, dy, dz");   // deltalib checks the targets first
     var r = level2Solve(level2Prepare(G, box, opts), accuracy, opts.eps_deg);
-    return {eps_d_deg: r.eps_d_deg, roots_deg: r.roots_deg};
+    return {eps_d_deg: r.eps_d_deg, roots_deg: r.roots_deg, axis: r.axis, notes: r.notes, model: "geometric"};
   }
 
   // --- for the explorers: whole planes and sections, NaN where there is no value --------
