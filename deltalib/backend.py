@@ -46,22 +46,28 @@ def select(backend: str) -> str:
     return backend
 
 
-def kernels():
-    """The kernels' entry points (:mod:`deltalib.kernels.drivers`), imported on first use."""
-    global _KERNELS
-    if _KERNELS is None:
+def kernels(module: str = "drivers"):
+    """A module of the kernel layer, ``deltalib.kernels.<module>``, imported on first use:
+    by default the drivers the models call, or ``"tolerance"`` for the manufacturing
+    tolerance model's kernels."""
+    if module not in _KERNELS:
         # OpenMP worker threads that spin between parallel regions take the core from the
         # Python thread that prepares the next call: on a 2-core machine that more than
         # doubled the time of a Level 1 evaluation.  Sleeping workers, unless the user chose
         # otherwise (read when numba starts its threading layer, at the first parallel call).
         os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-        from .kernels import drivers  # loads numba: an optional, heavy dependency
+        # these import numba: an optional, heavy dependency
+        if module == "drivers":
+            from .kernels import drivers as loaded
+        elif module == "tolerance":
+            from .kernels import tolerance as loaded
+        else:
+            raise DeltaError(f"no kernel module {module!r}: choose 'drivers' or 'tolerance'")
+        _KERNELS[module] = loaded
+    return _KERNELS[module]
 
-        _KERNELS = drivers
-    return _KERNELS
 
-
-_KERNELS = None
+_KERNELS: dict = {}
 
 
 def threads() -> int:

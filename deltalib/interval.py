@@ -41,7 +41,6 @@ import sys
 
 import numpy as np
 
-from . import casestudy
 from .accuracy import geometric_error
 from .errors import DeltaError, InputError, SingularityError, UnreachableError
 from .geometry import Geometry

@@ -61,6 +61,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy import optimize
 
+from . import backend as _backend
 from . import casestudy
 from .errors import AssemblyError, DeltaError, InputError, SingularityError, UnreachableError
 from .geometry import E, Geometry, as_points
@@ -112,7 +113,6 @@ _Z = np.array([0.0, 0.0, 1.0])
 #: Unit vectors perpendicular to E in the base plane (d e_i / d phi_i).
 _EP = np.stack([-E[:, 1], E[:, 0], np.zeros(3)], axis=1)
 _DISTRIBUTIONS = ("uniform", "normal")
-_BACKENDS = ("auto", "numpy", "numba")
 _METHODS = ("vertex", "enumerate", "optimize")
 
 
@@ -248,21 +248,13 @@ def _nominal(geometry: Geometry) -> np.ndarray:
 AUTO_MIN_WORK = 2_000_000
 
 
-def _backend(backend: str, work: float = math.inf) -> str:
-    """``"numpy"`` or ``"numba"`` for ``backend`` in auto / numpy / numba.  ``"auto"`` is
-    numba when installed and the call evaluates at least :data:`AUTO_MIN_WORK` built
-    robots (``work``).  The compiled kernels are :mod:`deltalib.tolerance_kernels`."""
-    if backend not in _BACKENDS:
-        raise DeltaError(f"backend={backend!r}: choose one of {', '.join(map(repr, _BACKENDS))}")
-    if backend == "numpy" or (backend == "auto" and work < AUTO_MIN_WORK):
-        return "numpy"
-    try:
-        from . import tolerance_kernels  # noqa: F401
-    except ImportError:
-        if backend == "numba":
-            raise DeltaError("backend='numba' needs the numba package, which is not installed") from None
-        return "numpy"
-    return "numba"
+def _resolve(name: str, work: float = math.inf) -> str:
+    """``"numpy"`` or ``"numba"`` for ``name`` in auto / numpy / numba
+    (:func:`deltalib.backend.select`), except that ``"auto"`` takes numba only when the call
+    evaluates at least :data:`AUTO_MIN_WORK` built robots (``work``).  The compiled kernels
+    are :mod:`deltalib.kernels.tolerance`."""
+    chosen = _backend.select(name)
+    return "numpy" if name == "auto" and work < AUTO_MIN_WORK else chosen
 
 
 # --------------------------------------------------------------------------- raw arithmetic
@@ -526,7 +518,7 @@ def _vertex_candidates(k, tol):
 def _eval_objectives(geometry, P, theta, q, backend="numpy"):
     """Objectives (n, K, 4) at deviations q (n, K, 18) or (K, 18) for points P (n, 3)."""
     if backend == "numba":
-        from .tolerance_kernels import errors
+        errors = _backend.kernels("tolerance").errors
 
         Q = np.ascontiguousarray(q if q.ndim == 3 else q[None], dtype=float)
         e, ok = errors(_nominal(geometry), np.ascontiguousarray(P, float), np.ascontiguousarray(theta, float), Q)
@@ -562,7 +554,7 @@ def worst_case(geometry: Geometry, points, tol, *, method: str = "vertex", refin
       ``"vertex"``.
 
     ``backend``: ``"numpy"`` (the reference), ``"numba"`` (the error evaluations in the
-    compiled kernels of :mod:`deltalib.tolerance_kernels`), ``"auto"`` (numba when
+    compiled kernels of :mod:`deltalib.kernels.tolerance`), ``"auto"`` (numba when
     installed and the call is large, :data:`AUTO_MIN_WORK`); same results to rounding.
 
     Returns a :class:`WorstCase` (maxima (...,) and the maximising deviations (..., 4, 18)).
@@ -573,7 +565,7 @@ def worst_case(geometry: Geometry, points, tol, *, method: str = "vertex", refin
     P0 = as_points(points)
     m_active = int(np.count_nonzero(t))
     per_point = 2.0**m_active if method == "enumerate" else 8 + 16 * m_active
-    bk = _backend(backend, per_point * P0[..., 0].size)
+    bk = _resolve(backend, per_point * P0[..., 0].size)
     shape = P0.shape[:-1]
     P = P0.reshape(-1, 3)
     theta = _nominal_angles(geometry, P)
@@ -704,14 +696,14 @@ def monte_carlo(geometry: Geometry, points, tol, *, samples: int = 1000, seed=0,
     t = _check_tol(geometry, tol)
     q = sample_deviations(t, samples, seed=seed, distribution=distribution)
     P0 = as_points(points)
-    bk = _backend(backend, float(len(q)) * P0[..., 0].size)
+    bk = _resolve(backend, float(len(q)) * P0[..., 0].size)
     shape = P0.shape[:-1]
     P = P0.reshape(-1, 3)
     theta = _nominal_angles(geometry, P)
     mx = np.zeros((len(P), 4))
     qs = np.zeros((len(QUANTILES), len(P), 4))
     if bk == "numba":
-        from .tolerance_kernels import mc_reduce
+        mc_reduce = _backend.kernels("tolerance").mc_reduce
 
         mx, qs, ok = mc_reduce(_nominal(geometry), np.ascontiguousarray(P), np.ascontiguousarray(theta, float),
                                np.ascontiguousarray(q), np.array(QUANTILES))
@@ -896,7 +888,7 @@ def certified(geometry: Geometry, tol, *, point=None, box=None, center=None, rto
     def bound(blo, bhi, d_guess):
         nonlocal n_boxes
         n_boxes += 1
-        with codac_rounding() as c:
+        with codac_rounding():
             U, d, status = _sub_box_bound(c, fns, blo, bhi, t, d_guess)
         if status == "outside":
             raise UnreachableError(f"part of the region {blo.tolist()} .. {bhi.tolist()} is proved outside "

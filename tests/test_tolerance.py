@@ -288,7 +288,7 @@ def test_built_joints_close_every_leg():
 
 def test_kernel_errors_equal_the_numpy_path():
     pytest.importorskip("numba")  # the compiled path is optional
-    from deltalib import tolerance_kernels as tk
+    from deltalib.kernels import tolerance as tk
 
     rng = np.random.default_rng(6)
     for _ in range(3):

@@ -12,15 +12,14 @@ stay the reference; the tests hold the two to 1e-9.
   |e_x|, |e_y|, |e_z|, |e| over K deviations and their quantiles (numpy's default
   "linear" definition), without storing the n x K errors.
 
-Imports only numpy, numba and math, so that it can move with the other kernels.
+Imports only numpy, math and the kernels' numba decorators (:mod:`.jit`), as every kernel.
 """
-
-from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
+
+from .jit import inline, jit, pjit, prange
 
 __all__ = ["errors", "mc_reduce"]
 
@@ -30,7 +29,7 @@ _EX = np.array([1.0, -0.5, -0.5])
 _EY = np.array([0.0, _S3, -_S3])
 
 
-@nb.njit(cache=True, inline="always")
+@inline
 def _centre(nominal, i, ct, st, Q, k, trig, kt):
     """Sphere centre S_i (x, y, z) and radius b_i of built leg i.  ``ct``, ``st``: cos and
     sin of the commanded angle theta_i; the deviation is the row ``Q[k]`` (18,) and
@@ -51,7 +50,7 @@ def _centre(nominal, i, ct, st, Q, k, trig, kt):
     return radial * ex - r * Ex, radial * ey - r * Ey, a * sth, b
 
 
-@nb.njit(cache=True)
+@jit
 def _trig(Q, k, trig, kt):
     for i in range(3):
         trig[kt, i] = math.cos(Q[k, 12 + i])
@@ -60,7 +59,7 @@ def _trig(Q, k, trig, kt):
         trig[kt, 9 + i] = math.sin(Q[k, 15 + i])
 
 
-@nb.njit(cache=True)
+@jit
 def _error_one(nominal, px, py, pz, ct, st, Q, k, trig, kt, out):
     """Pose error of one built robot at one commanded point; returns False where the
     built legs cannot close.  ``ct``, ``st`` (3,): cos and sin of the nominal IK angles;
@@ -101,7 +100,7 @@ def _error_one(nominal, px, py, pz, ct, st, Q, k, trig, kt, out):
     return True
 
 
-@nb.njit(parallel=True, cache=True)
+@pjit
 def errors(nominal, P, theta, Q):
     """e (n, K, 3) and ok (n, K) for points P (n, 3), nominal angles theta (n, 3) and
     deviations Q (n, K, 18) or (1, K, 18) (the same K deviations at every point)."""
@@ -110,7 +109,7 @@ def errors(nominal, P, theta, Q):
     stride = 0 if Q.shape[0] == 1 else 1
     e = np.full((n, K, 3), np.nan)
     ok = np.zeros((n, K), dtype=np.bool_)
-    for p in nb.prange(n):
+    for p in prange(n):
         out = np.empty(3)
         trig = np.empty((1, 12))
         ct = np.cos(theta[p])
@@ -126,7 +125,7 @@ def errors(nominal, P, theta, Q):
     return e, ok
 
 
-@nb.njit(cache=True)
+@jit
 def _select(v, lo, hi, k):
     """Reorder v[lo:hi] in place so that v[k] is its (k - lo)-th smallest value, with
     v[lo:k] <= v[k] <= v[k + 1:hi] (quickselect, Hoare partition, median-of-three)."""
@@ -152,7 +151,7 @@ def _select(v, lo, hi, k):
             return
 
 
-@nb.njit(cache=True)
+@jit
 def _quantiles(v, qs, res, row):
     """numpy's default ("linear") quantiles of v for the ascending qs, into res[:, row];
     v is reordered in place."""
@@ -171,7 +170,7 @@ def _quantiles(v, qs, res, row):
         res[j, row] = vlo + (vhi - vlo) * (pos - lo)
 
 
-@nb.njit(parallel=True, cache=True)
+@pjit
 def mc_reduce(nominal, P, theta, Q, qs):
     """Per point: the largest |e_x|, |e_y|, |e_z|, |e| over the K deviations Q (K, 18)
     (mx, (n, 4)), their quantiles qs (quant, (len(qs), n, 4)), and ok (n,): False where
@@ -185,7 +184,7 @@ def mc_reduce(nominal, P, theta, Q, qs):
     trig = np.empty((K, 12))                 # the deviations' cosines and sines, once
     for k in range(K):
         _trig(Q, k, trig, k)
-    for p in nb.prange(n):
+    for p in prange(n):
         out = np.empty(3)
         vals = np.empty((4, K))
         ct = np.cos(theta[p])
