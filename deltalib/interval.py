@@ -121,6 +121,21 @@ def codac_rounding():
         set_(before)
 
 
+@contextlib.contextmanager
+def _nearest_rounding():
+    """Round-to-nearest inside an interval computation, for the float computations there
+    (the lower bounds of the geometric model): numba compiles a kernel the first time it
+    runs and caches it on disk, so a kernel first run under codac's upward rounding would
+    be compiled, constants folded, with that rounding and give other numbers ever after."""
+    get, set_ = _fenv()
+    before = get()
+    set_(0)  # FE_TONEAREST
+    try:
+        yield
+    finally:
+        set_(before)
+
+
 def _with_codac_rounding(func):
     @functools.wraps(func)
     def wrapper(*args, **kwargs):
@@ -556,7 +571,8 @@ def certify_accuracy(geometry: Geometry, size, center=None, *, eps_rad: float,
             return
         pts = np.array(pending)
         pending.clear()
-        e = geometric_error(geometry, pts, eps)
+        with _nearest_rounding():
+            e = geometric_error(geometry, pts, eps)
         errs = np.stack([np.asarray(e.dx), np.asarray(e.dy), np.asarray(e.dz)], axis=1)
         k = np.argmax(errs, axis=0)
         v = errs[k, [0, 1, 2]]

@@ -265,3 +265,40 @@ def test_paving_figures_draw_what_the_paving_holds():
     fig3 = figures.paving_3d(res)
     mesh = [t for t in fig3.data if t.type == "mesh3d"]
     assert sum(len(t.i) for t in mesh) == 12 * (len(res.boundary) + len(res.outside))
+
+
+_FIRST_COMPILE_UNDER_INTERVALS = r"""
+import numpy as np
+from deltalib import Geometry, SingularityError, accuracy, interval
+from deltalib.workspace import inside
+
+g = Geometry(a=30, b=70, R=20, r=10)
+# the first run of the geometric-error kernel happens inside an interval computation
+interval.certify_accuracy(g, (4.0, 4.0, 4.0), eps_rad=1e-3, max_boxes=4)
+d = np.array([1.0, 0.3, 0.2]) / np.linalg.norm([1.0, 0.3, 0.2])
+lo, hi = 0.0, 2 * (g.a + g.b)
+for _ in range(200):
+    mid = 0.5 * (lo + hi)
+    lo, hi = (mid, hi) if inside(g, g.home + mid * d) else (lo, mid)
+try:
+    accuracy.geometric_error(g, g.home + lo * d, 1e-3, backend="numba")
+    print("accepted")
+except SingularityError:
+    print("singular")
+P = g.home + np.random.default_rng(3).uniform(-8, 8, (500, 3))
+a = accuracy.geometric_error(g, P, 1e-3, backend="numba")
+b = accuracy.geometric_error(g, P, 1e-3, backend="numpy")
+print(max(float(np.max(np.abs(x - y) / np.abs(y))) for x, y in zip(a, b)))
+"""
+
+
+def test_kernels_first_compiled_inside_an_interval_computation_give_the_usual_numbers(tmp_path):
+    # codac rounds upward; a numba kernel compiled (and cached) under that rounding folded
+    # its constants with it and, ever after, missed a pose at a singularity.  A fresh
+    # cache directory makes this process compile every kernel anew.
+    env = dict(__import__("os").environ, NUMBA_CACHE_DIR=str(tmp_path))
+    out = subprocess.run([sys.executable, "-c", _FIRST_COMPILE_UNDER_INTERVALS], env=env,
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    verdict, rel = out.stdout.split()
+    assert verdict == "singular" and float(rel) < 1e-9
