@@ -1,3 +1,5 @@
+"""``python -m deltalib``: the command line of :mod:`deltalib.cli`."""
+
 import sys
 
 from .cli import main
