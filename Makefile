@@ -2,7 +2,8 @@
 #   make book   build the HTML book into _build/html (notebooks executed, cached)
 #   make test   unit tests + notebooks + book from scratch + browser test
 #   make lab    JupyterLab on notebooks/
-#   make bench  benchmarks/run.py (speed) and benchmarks/interval.py (cascade vs interval methods)
+#   make bench  benchmarks: speed of the models and the design, the interval methods, the
+#               tolerance estimators, and the book's explorers (when the book is built)
 #   make clean  remove build outputs (make distclean also removes .venv)
 
 SHELL := /bin/bash
@@ -116,6 +117,9 @@ lab: $(VENV_STAMP)
 bench: $(VENV_STAMP)
 	$(BIN)/python benchmarks/run.py
 	$(BIN)/python benchmarks/interval.py
+	$(BIN)/python benchmarks/tolerance.py --mc-stride 16
+	@if [ -d $(HTML) ]; then $(BIN)/python benchmarks/explorers.py; \
+	else echo "benchmarks/explorers.py skipped: it measures the built book (make book first)"; fi
 
 clean:
 	rm -rf $(BUILD) $(VENDOR) $(NODE_DIR)/node_modules .pytest_cache .hypothesis .jupyter_cache
