@@ -314,19 +314,3 @@ def test_mirror_residual_of_a_symmetric_and_a_skewed_map():
     sym = P[..., 0] ** 2 + P[..., 1] ** 2
     assert mirror_residual(sym) < 1e-15
     assert mirror_residual(sym + P[..., 1]) > 0.01
-
-
-# --- the live explorers of chapters 3 and 4 ------------------------------------------
-@pytest.mark.parametrize("name", ["stiffness_explorer", "error_explorer"])
-def test_map_explorers_redraw_and_report_bad_geometry(name):
-    from deltalib.book import widgets
-
-    box = getattr(widgets, name)(n=60)
-    sliders_ab, _, _, _, info, plot = box.children
-    assert "3,600 points computed" in info.value
-    assert "application/vnd.plotly.v1+json" in plot.outputs[0]["data"]
-    sliders_ab.children[0].value = 40.0  # a = 40: a new map
-    assert "for Geometry(a=40.0" in plot.outputs[0]["data"]["text/html"]
-    sliders_ab.children[1].value = 40.0  # b = 40 < R + a - r = 50: cannot assemble
-    assert info.value.startswith("<b>no map</b>") and "cannot assemble" in info.value
-    assert plot.outputs == ()

@@ -1,4 +1,4 @@
-"""The chapter 2 figures and the live explorer draw what the kinematics says."""
+"""The chapter 2 figures draw what the kinematics says."""
 
 from __future__ import annotations
 
@@ -60,25 +60,3 @@ def test_workspace_section_marks_the_boxes():
     assert len(fig.data) == 3
     assert min(fig.data[1].y) == pytest.approx(CASE.home[2] - 19)
     assert fig.layout.yaxis.autorange == "reversed"
-
-
-def test_kinematics_explorer_reacts_to_its_sliders():
-    from deltalib.book.widgets import kinematics_explorer
-
-    box = kinematics_explorer(n_workspace=9)
-    geo_row, pos_row, message, _ = box.children
-    x, y, z, _ = pos_row.children
-    assert message.value.startswith("theta = (0.000, 0.000, 0.000)")
-    z.value = 60.0
-    expected = np.rad2deg(ik(CASE, [0, 0, 60.0]))
-    assert message.value.startswith("theta = (" + ", ".join(f"{t:.3f}" for t in expected))
-    z.value = 140.0  # beyond reach
-    assert "outside the workspace" in message.value
-    z.value = 60.0
-    b = geo_row.children[1]
-    b.value = 55.0
-    a = geo_row.children[0]
-    a.value = 45.0  # b = 55 < R + a - r = 55: cannot assemble
-    assert "cannot assemble" in message.value
-    a.value = 30.0
-    assert message.value.startswith("theta = (")

@@ -13,11 +13,18 @@ What the configuration cannot say, in four small pieces:
   silences every unknown mime type, so ``_check_outputs`` fails the build instead when a
   notebook output has *no* representation myst-nb can render (it would vanish from the page).
 * Notebook execution gets the kernel-reply polling fix of ``zmq_poll.py`` (myst-nb
-  executes the notebooks in this process).
+  executes the notebooks in this process), and ``DELTALIB_BOOK_BUILD=1`` in its
+  environment (inherited by the kernels), so that ``deltalib.book.explorers`` embeds the
+  explorers' static HTML rather than a JupyterLab widget.
+* When the HTML build finishes, ``_export_port_cases`` writes the random cases of
+  ``deltalib.book.port_cases`` (deltalib's answers to >= 1,000 inputs) to
+  ``_static/explorers/cases.json`` in the output, for the browser test of the port.
 """
 
 from __future__ import annotations
 
+import json
+import os
 import re
 from pathlib import Path
 
@@ -225,7 +232,23 @@ def _fix_page_scripts(app, pagename, templatename, context, doctree):
     files.insert(at, files.pop(prelude))
 
 
+# --- the port's cases, exported with the book --------------------------------------------
+
+def _export_port_cases(app, exception):
+    """Write ``<outdir>/_static/explorers/cases.json``: deltalib's answers to the random
+    cases of :func:`deltalib.book.port_cases.generate` (default size and seed)."""
+    if exception is not None or app.builder.format != "html":
+        return
+    from deltalib.book import port_cases
+
+    out = Path(app.outdir) / "_static" / "explorers" / "cases.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(port_cases.generate()), encoding="utf-8")
+
+
 def setup(app):
+    os.environ["DELTALIB_BOOK_BUILD"] = "1"  # read by deltalib.book.explorers in the kernels
+    app.connect("build-finished", _export_port_cases)
     app.connect("config-inited", _check_versions)
     app.connect("html-page-context", _fix_page_scripts, priority=900)
     # after the toctree collector (priority 500) has numbered figures and equations

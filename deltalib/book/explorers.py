@@ -20,19 +20,32 @@ with JavaScript disabled the page shows the chapter's static figures and a note 
 (The folder is ``book/_static/explorers``, not ``book/_static/deltalib``: Sphinx applies the
 book's ``exclude_patterns``, among them ``deltalib/**``, to the static files it copies.)
 
-Lengths in cm (the case study's unit), angles in degrees.  Outside the book (JupyterLab)
-the ``_static`` folder does not exist: the output then says that the explorer lives in the
-built book.
+In a live kernel (JupyterLab) the same functions return an :class:`ExplorerWidget`
+instead, an anywidget whose ES module is ``deltalib.js`` and ``explorers.js`` themselves,
+read from ``book/_static/explorers`` (one implementation for both), followed by a short
+``render`` that mounts the explorer with the widget's state; plotly.js comes from the plotly
+package's own ``plotly.min.js``, sent once as a trait and evaluated only if the page has no
+``window.Plotly`` yet (no CDN).  The widget's ``values`` trait holds the controls' values
+(synced both ways: move a slider and Python sees it, set ``values`` from Python and the
+controls move), so a notebook saved with its widget state re-renders at them when reopened.
+The book build sets ``DELTALIB_BOOK_BUILD=1`` (``book/_ext/deltalib_book.py``): there, and
+wherever no IPython kernel runs, the functions return the static HTML.
+
+Lengths in cm (the case study's unit), angles in degrees.
 """
 
 from __future__ import annotations
 
+import functools
 import html
 import json
+import os
+from pathlib import Path
 
 from .. import casestudy
 
-__all__ = ["kinematics", "stiffness", "error", "level2", "explorer_html"]
+__all__ = ["kinematics", "stiffness", "error", "level2", "explorer_html", "widget_esm", "live",
+           "ExplorerWidget"]
 
 _KINDS = ("kinematics", "stiffness", "error", "level2")
 
@@ -115,6 +128,127 @@ def explorer_html(kind: str, config: dict | None = None, *, static: str = "../_s
             f'<script type="text/javascript">{js}</script>')
 
 
+#: The explorers' sources, shared by the built book (as classic scripts) and the widget.
+STATIC = Path(__file__).resolve().parents[2] / "book" / "_static" / "explorers"
+
+# After deltalib.js and explorers.js in the widget's ES module: anywidget's render contract.
+_WIDGET_RENDER_JS = r"""
+// --- the JupyterLab widget (anywidget): mounts the explorer above with the model's state --
+function deltalibPlotly(model) {
+  // plotly.js from the plotly package (the trait _plotly_js), evaluated once per page
+  if (!window.Plotly) {
+    const m = {exports: {}};
+    (new Function("module", "exports", model.get("_plotly_js")))(m, m.exports);
+    window.Plotly = m.exports;
+  }
+  return window.Plotly;
+}
+function deltalibSame(a, b) {
+  const ka = Object.keys(a || {}).sort(), kb = Object.keys(b || {}).sort();
+  return ka.length === kb.length && ka.every((k, i) => k === kb[i] && a[k] === b[k]);
+}
+function render({ model, el }) {
+  deltalibPlotly(model);
+  const box = document.createElement("div");
+  box.className = "deltalib-explorer";
+  box.setAttribute("data-explorer", model.get("kind"));
+  box.setAttribute("data-config", JSON.stringify(model.get("config") || {}));
+  el.appendChild(box);
+  let ex = null, gone = false;
+  const onValues = () => { if (ex) { ex.set(model.get("values") || {}); } };
+  const start = () => {
+    if (gone) { return; }
+    if (!el.isConnected) { requestAnimationFrame(start); return; }   // plotly sizes from the page
+    ex = window.deltalibExplorers.mount(box, {
+      values: model.get("values") || {},
+      onChange(values) {
+        if (deltalibSame(values, model.get("values"))) { return; }
+        model.set("values", values);
+        model.save_changes();
+      },
+    });
+    model.on("change:values", onValues);
+  };
+  start();
+  return () => { gone = true; model.off("change:values", onValues); if (ex) { ex.destroy(); } };
+}
+export default { render };
+"""
+
+
+def _source(name: str) -> str:
+    path = STATIC / name
+    if not path.is_file():
+        raise FileNotFoundError(f"the explorers' source {path} is missing: the live explorers need "
+                                "deltalib from its source tree (pip install -e .)")
+    return path.read_text(encoding="utf-8")
+
+
+def widget_esm() -> str:
+    """The widget's ES module: ``deltalib.js`` and ``explorers.js`` verbatim (classic scripts
+    that set ``window.deltalib`` and ``window.deltalibExplorers``), then ``render``."""
+    return ("// deltalib.js\n" + _source("deltalib.js") + "\n// explorers.js\n" + _source("explorers.js")
+            + "\n" + _WIDGET_RENDER_JS)
+
+
+def _plotly_js() -> str:
+    import plotly
+
+    path = Path(plotly.__file__).parent / "package_data" / "plotly.min.js"
+    return path.read_text(encoding="utf-8")
+
+
+@functools.lru_cache(maxsize=1)
+def _widget_class():
+    import anywidget
+    import traitlets
+
+    class ExplorerWidget(anywidget.AnyWidget):
+        """One live explorer in JupyterLab: ``kind`` (kinematics, stiffness, error, level2),
+        ``config`` (its defaults, as ``data-config`` of the static page) and ``values`` (the
+        controls' values by name, lengths in cm and angles in degrees; synced both ways)."""
+
+        _esm = widget_esm()
+        _plotly_js = traitlets.Unicode(_plotly_js()).tag(sync=True)
+        kind = traitlets.Unicode("kinematics").tag(sync=True)
+        config = traitlets.Dict().tag(sync=True)
+        values = traitlets.Dict().tag(sync=True)
+
+        @traitlets.validate("kind")
+        def _check_kind(self, proposal):
+            if proposal["value"] not in _KINDS:
+                raise ValueError(f"explorer kind {proposal['value']!r}: choose one of {', '.join(_KINDS)}")
+            return proposal["value"]
+
+    ExplorerWidget.__module__ = __name__
+    ExplorerWidget.__qualname__ = "ExplorerWidget"
+    return ExplorerWidget
+
+
+def __getattr__(name):
+    if name == "ExplorerWidget":  # built on first use: anywidget (and ipywidgets) stay lazy
+        return _widget_class()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def live() -> bool:
+    """True in an IPython kernel outside the book build (``DELTALIB_BOOK_BUILD`` unset or 0)."""
+    if os.environ.get("DELTALIB_BOOK_BUILD", "0") not in ("", "0"):
+        return False
+    try:
+        from IPython import get_ipython
+    except ImportError:
+        return False
+    shell = get_ipython()
+    return shell is not None and getattr(shell, "kernel", None) is not None
+
+
+def _explorer(kind: str, cfg: dict):
+    if live():
+        return _widget_class()(kind=kind, config=cfg)
+    return _ExplorerHTML(kind, explorer_html(kind, cfg))
+
+
 def _lengths(**values) -> dict:
     out = {}
     for name, v in values.items():
@@ -131,7 +265,7 @@ def kinematics(a: float = 30.0, b: float = 70.0, R: float = 20.0, r: float = 10.
     (cm) and the case study's ``box`` (cm) whose fit about home is reported."""
     cfg = _lengths(a=a, b=b, R=R, r=r, x=point[0], y=point[1], z=point[2])
     cfg["box"] = [float(v) for v in box]
-    return _ExplorerHTML("kinematics", explorer_html("kinematics", cfg))
+    return _explorer("kinematics", cfg)
 
 
 def stiffness(a: float = 30.0, b: float = 70.0, R: float = 20.0, r: float = 10.0, *,
@@ -140,7 +274,7 @@ def stiffness(a: float = 30.0, b: float = 70.0, R: float = 20.0, r: float = 10.0
     (cm) on an n x n grid (at least 100 x 100 by default), actuator stiffness k."""
     cfg = _lengths(a=a, b=b, R=R, r=r, z=z, k=k)
     cfg["n"] = int(n)
-    return _ExplorerHTML("stiffness", explorer_html("stiffness", cfg))
+    return _explorer("stiffness", cfg)
 
 
 def error(a: float = 30.0, b: float = 70.0, R: float = 20.0, r: float = 10.0, *,
@@ -149,7 +283,7 @@ def error(a: float = 30.0, b: float = 70.0, R: float = 20.0, r: float = 10.0, *,
     (log10) on the plane z (cm) for an actuator error eps_deg (degrees), n x n points."""
     cfg = _lengths(a=a, b=b, R=R, r=r, z=z, eps_deg=eps_deg)
     cfg["n"] = int(n)
-    return _ExplorerHTML("error", explorer_html("error", cfg))
+    return _explorer("error", cfg)
 
 
 def level2(geometry=None, *, box=casestudy.BOX, targets=casestudy.TARGETS, grid=(20, 20, 10),
@@ -162,4 +296,4 @@ def level2(geometry=None, *, box=casestudy.BOX, targets=casestudy.TARGETS, grid=
     cfg.update(box=[float(v) for v in box], targets=[float(v) for v in targets],
                grid=[int(v) for v in grid], eps_deg=[float(v) for v in eps_deg],
                thesis_grid=list(casestudy.GRID))
-    return _ExplorerHTML("level2", explorer_html("level2", cfg))
+    return _explorer("level2", cfg)

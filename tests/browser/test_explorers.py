@@ -5,8 +5,10 @@ Needs the built book (``_build/html``) and Debian's Chromium, like ``test_book.p
 opened over http (a local server) and from ``file://``, offline (any request to another
 host fails the test), and:
 
-* the port ``window.deltalib`` answers every case of :func:`deltalib.book.port_cases.generate`
-  (>= 1,000 random cases with deltalib's answers and refusals) as deltalib does, to the
+* the port ``window.deltalib`` answers every case that the book build exported to
+  ``_static/explorers/cases.json`` (:func:`deltalib.book.port_cases.generate`: >= 1,000
+  random cases with deltalib's answers and refusals; the test fails if the file is
+  missing) as deltalib does, to the
   tolerances of :func:`deltalib.book.port_cases.agree` (1e-9 relative for ik, fk and
   stiffness, the workspace booleans equal outside a documented near-boundary band, 1e-6
   for error and level2), and refuses what deltalib refuses;
@@ -151,9 +153,12 @@ def _in_browser_thread(test):
 
 @pytest.fixture(scope="module")
 def cases():
-    from deltalib.book import port_cases
+    """The cases the book build exported (book/_ext/deltalib_book.py), as the page gets them."""
+    import json
 
-    return port_cases.generate()
+    path = HTML / "_static" / "explorers" / "cases.json"
+    assert path.is_file(), f"{path} is missing: the book build exports the port's cases there"
+    return json.loads(path.read_text(encoding="utf-8"))
 
 
 def _url(server: str, scheme: str, docname: str) -> str:

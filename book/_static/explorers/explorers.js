@@ -11,6 +11,13 @@
  * graph div, with a fixed uirevision so that the camera, zoom and legend state stay.  A
  * geometry that cannot assemble or a point outside the workspace is reported in the
  * message line and nothing is drawn for it.
+ *
+ * mount(element, options) also serves the JupyterLab widget (deltalib/book/explorers.py,
+ * an anywidget whose ES module carries this file and deltalib.js unchanged): options.values
+ * ({control name: value}) start the controls there instead of at their defaults (the
+ * widget's saved state), options.onChange(values) is called after each redraw with the
+ * controls' values, explorer.set(values) moves the controls and schedules a redraw, and
+ * explorer.destroy() frees the graph (Plotly.purge) when the view goes away.
  */
 (function (root) {
   "use strict";
@@ -38,12 +45,22 @@
   }
 
   // --- the shared frame: controls, message, model line, graph -------------------------
-  function Explorer(rootEl, spec) {
+  function Explorer(rootEl, spec, options) {
     var self = this;
     this.root = rootEl;
     this.spec = spec;
     this.values = {};
     this.pending = false;
+    this.options = options || {};
+    var start = this.options.values || {};
+    spec.controls.forEach(function (c) {
+      if (start[c.name] === undefined || start[c.name] === null) { return; }
+      if (c.options) {
+        if (c.options.some(function (o) { return o[0] === start[c.name]; })) { c.value = start[c.name]; }
+      } else if (isFinite(Number(start[c.name]))) {
+        c.value = Math.min(c.max, Math.max(c.min, Number(start[c.name])));
+      }
+    });
     var id = "deltalib-x" + (++counter);
     rootEl.removeAttribute("hidden");
     rootEl.classList.add("deltalib-explorer-live");
@@ -125,11 +142,30 @@
       self.render();
     });
   };
+  Explorer.prototype.set = function (values) {
+    var self = this, moved = false;
+    this.spec.controls.forEach(function (c) {
+      var v = values[c.name];
+      if (v === undefined || v === null || v === self.values[c.name]) { return; }
+      if (c.options) {
+        var on = self.root.querySelector("input[name='" + c.name + "'][value='" + String(v) + "']");
+        if (on) { on.checked = true; moved = true; }
+      } else if (isFinite(Number(v))) {
+        c.input.value = String(v); moved = true;
+      }
+    });
+    if (moved) { this.read(); this.schedule(); }
+  };
+  Explorer.prototype.destroy = function () {
+    this.destroyed = true;
+    if (root.Plotly) { root.Plotly.purge(this.graph); }
+  };
   Explorer.prototype.say = function (text, bad) {
     this.message.textContent = text;
     this.message.style.color = bad ? "#b00020" : "";
   };
   Explorer.prototype.render = function () {
+    if (this.destroyed) { return null; }
     var t0 = (root.performance || Date).now(), fig;
     try {
       fig = this.spec.figure(this.values, this);
@@ -142,9 +178,15 @@
     fig.layout.uirevision = "deltalib-explorer";
     this.lastCompute = ms;
     var self = this;
-    return root.Plotly.react(this.graph, fig.data, fig.layout, CONFIG).catch(function (e) {
+    var drawn = root.Plotly.react(this.graph, fig.data, fig.layout, CONFIG).catch(function (e) {
       self.say("the figure could not be drawn: " + e.message, true);
     });
+    if (this.options.onChange) {
+      var copy = {};
+      Object.keys(this.values).forEach(function (k) { copy[k] = self.values[k]; });
+      this.options.onChange(copy);
+    }
+    return drawn;
   };
 
   // --- kinematics: the robot and the sections of W through P (chapter 2) ----------------
@@ -431,7 +473,7 @@
     level2: {a: 39.9863, b: 79.9235, R: 10.0166, r: 9.9834, box: [40, 40, 30], targets: [0.175, 0.175, 0.2], grid: [20, 20, 10]}
   };
 
-  function mount(elm) {
+  function mount(elm, options) {
     if (elm.__deltalibExplorer) { return elm.__deltalibExplorer; }
     var kind = elm.getAttribute("data-explorer");
     if (!SPECS[kind]) { throw new Error("unknown explorer " + JSON.stringify(kind)); }
@@ -439,13 +481,13 @@
     try { given = JSON.parse(elm.getAttribute("data-config") || "{}"); } catch (e) { given = {}; }
     Object.keys(DEFAULTS[kind]).forEach(function (k) { cfg[k] = DEFAULTS[kind][k]; });
     Object.keys(given).forEach(function (k) { cfg[k] = given[k]; });
-    var ex = new Explorer(elm, SPECS[kind](cfg));
+    var ex = new Explorer(elm, SPECS[kind](cfg), options);
     elm.__deltalibExplorer = ex;
     return ex;
   }
   function mountAll() {
     var all = document.querySelectorAll(".deltalib-explorer[data-explorer]");
-    return Array.prototype.map.call(all, mount);
+    return Array.prototype.map.call(all, function (e) { return mount(e); });
   }
   root.deltalibExplorers = {mount: mount, mountAll: mountAll, specs: SPECS, defaults: DEFAULTS};
 })(window);
