@@ -175,10 +175,15 @@ def _session(url: str) -> dict:
                 gd.__mark = 'same-div';
                 const before = (gd.layout.title || {}).text;
                 const input = root.querySelector('input[name="z"]');
-                const done = new Promise(res => gd.once('plotly_afterplot', res));
-                input.value = '60'; input.dispatchEvent(new Event('input', {bubbles: true}));
-                await done;
-                return {before, after: (gd.layout.title || {}).text};
+                const ms = [];
+                for (const z of ['61', '62', '60']) {
+                  const done = new Promise(res => gd.once('plotly_afterplot', res));
+                  const t0 = performance.now();
+                  input.value = z; input.dispatchEvent(new Event('input', {bubbles: true}));
+                  await done;
+                  ms.push(performance.now() - t0);
+                }
+                return {before, after: (gd.layout.title || {}).text, ms};
               }""", sel)
             page.wait_for_timeout(500)  # the model's update travels to the kernel
             _run_cell(page, 1)
@@ -243,6 +248,8 @@ def test_kinematics_explorer_in_jupyterlab(lab):
     assert out["message0"].startswith("theta = ("), out["message0"]
     move = out["move"]
     assert "63.40)" in move["before"] and "60.00)" in move["after"], move
+    print(f"\nJupyterLab: input -> plotly_afterplot for three moves of z: "
+          + ", ".join(f"{t:.0f}" for t in move["ms"]) + " ms")
     name, value = out["kernel"].split("=")
     assert name.strip() == "z" and float(value) == 60.0, out["kernel"]  # JSON sends 60.0 as 60
     assert out["python"]["same"] and out["python"]["graphs"] == 1, out["python"]

@@ -23,7 +23,7 @@
   "use strict";
   var D = root.deltalib, I = D && D.internal;
   var CONFIG = {responsive: true, displaylogo: false};
-  var counter = 0;
+  // element ids unique on the page, also when the script is evaluated again (each widget module)
 
   function el(tag, attrs, text) {
     var e = document.createElement(tag);
@@ -61,7 +61,7 @@
         c.value = Math.min(c.max, Math.max(c.min, Number(start[c.name])));
       }
     });
-    var id = "deltalib-x" + (++counter);
+    var id = "deltalib-x" + (root.__deltalibExplorerIds = (root.__deltalibExplorerIds || 0) + 1);
     rootEl.removeAttribute("hidden");
     rootEl.classList.add("deltalib-explorer-live");
     var title = el("p", {"class": "deltalib-explorer-title"});
