@@ -4,7 +4,7 @@ Starts JupyterLab from this environment on a free localhost port (no token, a th
 configuration, settings and workspace folder), opens a notebook in headless Chromium
 (Debian's ``/usr/bin/chromium``, driven by Playwright) and runs its cells with a kernel:
 
-* ``explorers.kinematics()`` shows the explorer (the same explorers.js as the book), with
+* ``explorers.kinematics()`` (and stiffness, error, level2) shows the explorer (the same explorers.js as the book), with
   its plotly graph drawn from the plotly package's plotly.js (no request leaves localhost);
 * moving a slider redraws the figure in place (the same graph div, Plotly.react) and the
   kernel sees the new value in the widget's ``values``;
@@ -53,7 +53,14 @@ CELLS = [
     "from deltalib.book import explorers\nw = explorers.kinematics()\nw",
     "print('z =', w.values.get('z'))",
     "w.values = {**w.values, 'z': 55.0}",
+    "explorers.stiffness()",
+    "explorers.error()",
+    "explorers.level2()",
 ]
+OTHERS = ["stiffness", "error", "level2"]  # shown by cells 3, 4, 5
+
+_DRAWN = """(sel) => { const r = document.querySelector(sel);
+                      return r && r.querySelector('.deltalib-explorer-graph.js-plotly-plot .main-svg'); }"""
 
 
 def _free_port() -> int:
@@ -198,6 +205,14 @@ def _session(url: str) -> dict:
             out["python"] = page.evaluate("""(sel) => { const gd = document.querySelector(sel + ' .deltalib-explorer-graph');
                 return {title: gd.layout.title.text, same: gd.__mark === 'same-div',
                         graphs: document.querySelectorAll(sel + ' .deltalib-explorer-graph').length}; }""", sel)
+            # the other three explorers, each drawn with a message from its computation
+            out["others"] = {}
+            for k, kind in enumerate(OTHERS, start=3):
+                _run_cell(page, k)
+                other = f".jp-OutputArea .deltalib-explorer[data-explorer='{kind}']"
+                page.wait_for_function(_DRAWN, arg=other, timeout=TIMEOUT_MS)
+                out["others"][kind] = page.evaluate(
+                    "(s) => document.querySelector(s + ' .deltalib-message').textContent", other)
             out["webgl"] = page.evaluate("() => window.__webglCanvases")
             # save (with the widget state), stop the kernel, reopen with no kernel
             page.locator(".jp-Notebook .jp-Cell").nth(2).locator(".jp-InputArea-editor").click()
@@ -219,6 +234,8 @@ def _session(url: str) -> dict:
                 """(sel) => { const r = document.querySelector(sel);
                               return r && r.querySelector('.deltalib-explorer-graph.js-plotly-plot .main-svg'); }""",
                 arg=sel, timeout=TIMEOUT_MS)
+            out["reopened_all"] = page.evaluate(
+                "() => [...document.querySelectorAll('.jp-OutputArea .deltalib-explorer')].map(e => e.dataset.explorer)")
             out["reopened"] = page.evaluate("""(sel) => { const r = document.querySelector(sel);
                 return {z: r.querySelector('input[name="z"]').value,
                         title: r.querySelector('.deltalib-explorer-graph').layout.title.text,
@@ -254,11 +271,15 @@ def test_kinematics_explorer_in_jupyterlab(lab):
     assert name.strip() == "z" and float(value) == 60.0, out["kernel"]  # JSON sends 60.0 as 60
     assert out["python"]["same"] and out["python"]["graphs"] == 1, out["python"]
     assert out["webgl"] == 0
+    others = out["others"]
+    assert "points have a value" in others["stiffness"] and "points have a value" in others["error"], others
+    assert others["level2"].startswith("eps_d = "), others
     saved = json.loads(notebook.read_text(encoding="utf-8"))
     models = saved["metadata"]["widgets"]["application/vnd.jupyter.widget-state+json"]["state"]
     ours = [m["state"] for m in models.values() if m["state"].get("kind") == "kinematics"]
     assert len(ours) == 1 and ours[0]["values"]["z"] == 55.0
     reopened = out["reopened"]
+    assert sorted(out["reopened_all"]) == sorted(["kinematics"] + OTHERS)
     assert reopened["z"] == "55" and "55.00)" in reopened["title"] and not reopened["text"], reopened
     assert not out["foreign"], f"requests to other hosts: {out['foreign']}"
     assert not out["problems"], out["problems"]
