@@ -41,12 +41,16 @@ def test_the_widget_carries_the_books_explorer_code_verbatim():
     assert not re.search(r"^\s*import\s|\bimport\s*\(", esm, re.M)
 
 
-def test_plotly_comes_from_the_plotly_package():
+def test_plotly_comes_from_the_plotly_package_once(monkeypatch):
     import plotly
 
-    w = explorers.ExplorerWidget(kind="error")
+    W = explorers.ExplorerWidget
+    monkeypatch.setattr(W, "plotly_sent", False)  # as in a fresh kernel
+    first, second = W(kind="error"), W(kind="level2")
     shipped = (Path(plotly.__file__).parent / "package_data" / "plotly.min.js").read_text(encoding="utf-8")
-    assert w._plotly_js == shipped and len(shipped) > 1_000_000
+    assert first._plotly_js == shipped and len(shipped) > 1_000_000
+    assert second._plotly_js == ""  # the page has it already
+    assert "_plotly_js" in first.get_state()
 
 
 def test_traits_round_trip_through_the_widget_state():

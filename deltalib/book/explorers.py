@@ -24,8 +24,8 @@ In a live kernel (JupyterLab) the same functions return an :class:`ExplorerWidge
 instead, an anywidget whose ES module is ``deltalib.js`` and ``explorers.js`` themselves,
 read from ``book/_static/explorers`` (one implementation for both), followed by a short
 ``render`` that mounts the explorer with the widget's state; plotly.js comes from the plotly
-package's own ``plotly.min.js``, sent once as a trait and evaluated only if the page has no
-``window.Plotly`` yet (no CDN).  The widget's ``values`` trait holds the controls' values
+package's own ``plotly.min.js`` (no CDN), sent as a trait with the first explorer a kernel
+makes and evaluated once per page; the other explorers wait for ``window.Plotly``.  The widget's ``values`` trait holds the controls' values
 (synced both ways: move a slider and Python sees it, set ``values`` from Python and the
 controls move), so a notebook saved with its widget state re-renders at them when reopened.
 The book build sets ``DELTALIB_BOOK_BUILD=1`` (``book/_ext/deltalib_book.py``): there, and
@@ -135,20 +135,28 @@ STATIC = Path(__file__).resolve().parents[2] / "book" / "_static" / "explorers"
 _WIDGET_RENDER_JS = r"""
 // --- the JupyterLab widget (anywidget): mounts the explorer above with the model's state --
 function deltalibPlotly(model) {
-  // plotly.js from the plotly package (the trait _plotly_js), evaluated once per page
-  if (!window.Plotly) {
+  // plotly.js from the plotly package (the trait _plotly_js, sent with a kernel's first
+  // explorer only), evaluated once per page; the other explorers wait for it
+  if (!window.Plotly && model.get("_plotly_js")) {
     const m = {exports: {}};
     (new Function("module", "exports", model.get("_plotly_js")))(m, m.exports);
     window.Plotly = m.exports;
   }
-  return window.Plotly;
+  const t0 = Date.now();
+  return new Promise((resolve, reject) => {
+    (function wait() {
+      if (window.Plotly) { resolve(window.Plotly); }
+      else if (Date.now() - t0 > 60000) {
+        reject(new Error("plotly.js did not load (it comes with the first explorer of the kernel; run that cell again)"));
+      } else { setTimeout(wait, 50); }
+    })();
+  });
 }
 function deltalibSame(a, b) {
   const ka = Object.keys(a || {}).sort(), kb = Object.keys(b || {}).sort();
   return ka.length === kb.length && ka.every((k, i) => k === kb[i] && a[k] === b[k]);
 }
 function render({ model, el }) {
-  deltalibPlotly(model);
   const box = document.createElement("div");
   box.className = "deltalib-explorer";
   box.setAttribute("data-explorer", model.get("kind"));
@@ -169,7 +177,7 @@ function render({ model, el }) {
     });
     model.on("change:values", onValues);
   };
-  start();
+  deltalibPlotly(model).then(start, (err) => { box.textContent = err.message; });
   return () => { gone = true; model.off("change:values", onValues); if (ex) { ex.destroy(); } };
 }
 export default { render };
@@ -209,7 +217,17 @@ def _widget_class():
         controls' values by name, lengths in cm and angles in degrees; synced both ways)."""
 
         _esm = widget_esm()
-        _plotly_js = traitlets.Unicode(_plotly_js()).tag(sync=True)
+        #: plotly.min.js, sent with the first explorer made in this process only (a page
+        #: evaluates it once; a saved notebook keeps one copy, 4.8 MB, not one per explorer)
+        _plotly_js = traitlets.Unicode("").tag(sync=True)
+        plotly_sent = False
+
+        def __init__(self, **kwargs):
+            super().__init__(**kwargs)
+            # (the class itself: add_traits gives each instance a subclass of its own)
+            if not ExplorerWidget.plotly_sent:
+                self._plotly_js = _plotly_js()
+                ExplorerWidget.plotly_sent = True
         kind = traitlets.Unicode("kinematics").tag(sync=True)
         config = traitlets.Dict().tag(sync=True)
         values = traitlets.Dict().tag(sync=True)

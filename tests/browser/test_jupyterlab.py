@@ -234,6 +234,9 @@ def _session(url: str) -> dict:
                 """(sel) => { const r = document.querySelector(sel);
                               return r && r.querySelector('.deltalib-explorer-graph.js-plotly-plot .main-svg'); }""",
                 arg=sel, timeout=TIMEOUT_MS)
+            for kind in OTHERS:  # drawn too, with the plotly.js that came with the first explorer
+                page.wait_for_function(_DRAWN, arg=f".jp-OutputArea .deltalib-explorer[data-explorer='{kind}']",
+                                       timeout=TIMEOUT_MS)
             out["reopened_all"] = page.evaluate(
                 "() => [...document.querySelectorAll('.jp-OutputArea .deltalib-explorer')].map(e => e.dataset.explorer)")
             out["reopened"] = page.evaluate("""(sel) => { const r = document.querySelector(sel);
@@ -265,7 +268,7 @@ def test_kinematics_explorer_in_jupyterlab(lab):
     assert out["message0"].startswith("theta = ("), out["message0"]
     move = out["move"]
     assert "63.40)" in move["before"] and "60.00)" in move["after"], move
-    print(f"\nJupyterLab: input -> plotly_afterplot for three moves of z: "
+    print("\nJupyterLab: input -> plotly_afterplot for three moves of z: "
           + ", ".join(f"{t:.0f}" for t in move["ms"]) + " ms")
     name, value = out["kernel"].split("=")
     assert name.strip() == "z" and float(value) == 60.0, out["kernel"]  # JSON sends 60.0 as 60
@@ -278,6 +281,8 @@ def test_kinematics_explorer_in_jupyterlab(lab):
     models = saved["metadata"]["widgets"]["application/vnd.jupyter.widget-state+json"]["state"]
     ours = [m["state"] for m in models.values() if m["state"].get("kind") == "kinematics"]
     assert len(ours) == 1 and ours[0]["values"]["z"] == 55.0
+    # plotly.js saved once (with the kernel's first explorer), not once per explorer
+    assert sum(bool(m["state"].get("_plotly_js")) for m in models.values()) == 1
     reopened = out["reopened"]
     assert sorted(out["reopened_all"]) == sorted(["kinematics"] + OTHERS)
     assert reopened["z"] == "55" and "55.00)" in reopened["title"] and not reopened["text"], reopened
