@@ -111,7 +111,12 @@ test: $(VENV_STAMP) $(VENDOR_STAMP) chromium
 	$(MAKE) --no-print-directory browser; \
 	echo "make test finished in $$(( $$(date +%s) - start )) s"
 
+## JupyterLab with widget state saved in the notebooks, so that a reopened chapter shows its
+## explorers again without a kernel.
+LAB_OVERRIDES := $(VENV)/share/jupyter/lab/settings/overrides.json
 lab: $(VENV_STAMP)
+	@mkdir -p $(dir $(LAB_OVERRIDES))
+	@test -f $(LAB_OVERRIDES) || echo '{"@jupyter-widgets/jupyterlab-manager:plugin": {"saveState": true}}' > $(LAB_OVERRIDES)
 	$(BIN)/jupyter lab --notebook-dir=notebooks $(if $(filter 0,$(shell id -u)),--allow-root,)
 
 bench: $(VENV_STAMP)
