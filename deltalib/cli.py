@@ -279,6 +279,88 @@ def cmd_tolerance(args):
     return out, "\n".join(lines)
 
 
+# --- atlas: the cascade over a product of requirements, on dask.distributed -----------
+class AtlasProgress:
+    """Progress of ``atlas`` on stderr, called as ``progress(done, total, record)``: a tqdm
+    bar on a terminal, else one line per cell (cells done / total, elapsed, estimated
+    remaining from the cells computed so far)."""
+
+    def __init__(self, stream=None) -> None:
+        self.stream = sys.stderr if stream is None else stream
+        self.live = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.bar = None
+        self.start = time.perf_counter()
+        self.first = 0
+
+    def __call__(self, done: int, total: int, record) -> None:
+        if record is None:  # the start: cells reused from the output folder
+            self.first = done
+            if self.live:
+                self.bar = tqdm(total=total, initial=done, desc="atlas", unit="cell", file=self.stream)
+            else:
+                print(f"atlas: {total} cells, {done} reused, {total - done} to compute",
+                      file=self.stream, flush=True)
+            return
+        if self.bar is not None:
+            self.bar.update(done - self.bar.n)
+            return
+        elapsed = time.perf_counter() - self.start
+        rate = elapsed / max(1, done - self.first)
+        sel = record["selected"]
+        what = "no feasible design" if sel is None else f"eps_d = {sel['eps_d_deg']:.6g} deg"
+        print(f"atlas: {done}/{total} cells, elapsed {elapsed:.1f} s, remaining ~{rate * (total - done):.0f} s "
+              f"(box {record['box']}, targets {record['targets']}, seed {record['seed']}: {what})",
+              file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def cmd_atlas(args):
+    """The design atlas (deltalib.atlas): one cascade per box x targets x seed, on Dask."""
+    from . import atlas as _atlas
+
+    if args.workers is not None and args.workers < 1:
+        raise CLIError(f"--workers must be a positive integer, got {args.workers}")
+    if args.workers is not None and args.scheduler is not None:
+        raise CLIError("--workers is for the local cluster; the cluster at --scheduler has its own workers")
+    spec = _atlas.load_atlas(args.config)
+    progress = AtlasProgress() if (args.progress or not args.json) else None
+    try:
+        try:
+            with _atlas.atlas_client(args.scheduler, args.workers) as (client, threads):
+                if args.scheduler is None:
+                    print(f"dask dashboard: {client.dashboard_link}", file=sys.stderr, flush=True)
+                res = _atlas.run_atlas(spec, args.out, client, numba_threads=threads, progress=progress)
+        except (OSError, TimeoutError) as exc:
+            if args.scheduler is None:
+                raise
+            raise CLIError(f"cannot use the Dask scheduler at {args.scheduler!r}: {exc}") from None
+    except KeyboardInterrupt:
+        if progress is not None:
+            progress.close()
+        print("interrupted", file=sys.stderr, flush=True)
+        raise SystemExit(130) from None
+    if progress is not None:
+        progress.close()
+    out = res.as_dict()
+    names = list(spec.base.objectives)
+    lines = [f"{'box':>16} {'targets':>20} {'seed':>4} {'a':>8} {'b':>8} {'R':>8} {'r':>8} "
+             + " ".join(f"{n:>11}" for n in names) + f" {'eps_d_deg':>10}"]
+    for c in res.cells:
+        head = (f"{'x'.join(f'{v:g}' for v in c['box']):>16} {','.join(f'{v:g}' for v in c['targets']):>20} "
+                f"{c['seed']:>4} ")
+        s = c["selected"]
+        if s is None:
+            lines.append(head + "no feasible design: " + c["error"].splitlines()[0])
+        else:
+            lines.append(head + " ".join(f"{s[k]:8.4f}" for k in ("a", "b", "R", "r")) + " "
+                         + " ".join(f"{s[n]:11.6g}" for n in names) + f" {s['eps_d_deg']:10.6g}")
+    lines.append(f"computed {res.computed}, reused {res.reused}; cells and {_atlas.TABLE_NAME} in {args.out}")
+    return out, "\n".join(lines)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="deltalib", description="Accuracy-based design of 3-RSS Delta robots "
                      "(after Ghazi 2018). Angles in degrees, lengths in the geometry's unit.")
@@ -349,6 +431,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="targets: also print the allowable length tolerance T_d")
     p.add_argument("--max-boxes", type=int, default=200, metavar="N",
                    help="sub-boxes of the certified bound over a box (default 200)")
+    p = command("atlas", cmd_atlas, "the design atlas: the cascade for every box x accuracy targets x "
+                "seed of the config's [atlas] section, on dask.distributed (a local cluster, or --scheduler)")
+    p.add_argument("--config", metavar="FILE", required=True,
+                   help="TOML: the design settings plus [atlas] boxes, targets, seeds (see examples/atlas.toml)")
+    p.add_argument("--out", metavar="DIR", required=True,
+                   help="folder of the finished cells (one JSON file each) and atlas.csv; a re-run reuses them")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="address of a running Dask scheduler (tcp://host:8786); default: a local cluster")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="worker processes of the local cluster (default: the cores)")
+    p.add_argument("--progress", action="store_true", help="report progress on stderr also with --json")
     return parser
 
 

@@ -1,0 +1,235 @@
+"""The design atlas (deltalib.atlas, ``deltalib atlas``) on a real LocalCluster of two
+worker processes: agreement with ``deltalib design`` cell by cell, reuse of finished
+cells, resumption after Ctrl-C, a worker killed mid-cell, and bad [atlas] sections."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from deltalib import __version__
+from deltalib.atlas import TABLE_NAME, atlas_client, atlas_from_dict, load_atlas, run_atlas
+from deltalib.config import config_from_dict
+
+TINY = """
+[workspace]
+grid = [6, 6, 4]
+[ga]
+population = 8
+generations = 3
+[atlas]
+boxes = [[40, 40, 30], [30, 30, 20]]
+targets = [[0.175, 0.175, 0.2]]
+seeds = [1, 2]
+"""
+# cells of a few seconds each, so that a signal or a kill lands while cells are running
+SLOW = """
+[workspace]
+grid = [10, 10, 6]
+[ga]
+population = 8
+generations = 700
+[atlas]
+boxes = [[40, 40, 30], [30, 30, 20]]
+targets = [[0.175, 0.175, 0.2]]
+seeds = [1, 2]
+"""
+
+
+def run(*args, timeout=180):
+    return subprocess.run([sys.executable, "-m", "deltalib", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def write(tmp_path, text, name="atlas.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def cell_toml(cell) -> str:
+    """The design config of one cell as TOML (for ``deltalib design``)."""
+    d = cell.config.as_dict()
+    lines = []
+    for section, table in d.items():
+        lines.append(f"[{section}]")
+        for k, v in table.items():
+            if v is not None:
+                lines.append(f"{k} = {json.dumps(v)}")
+    return "\n".join(lines) + "\n"
+
+
+def test_four_cells_match_design_then_reuse(tmp_path):
+    cfg = write(tmp_path, TINY)
+    out = tmp_path / "out"
+    p = run("atlas", "--config", str(cfg), "--out", str(out), "--workers", "2", "--json")
+    assert p.returncode == 0, p.stderr
+    first = json.loads(p.stdout)
+    assert first["computed"] == 4 and first["reused"] == 0
+    assert first["scheduler"].startswith("tcp://127.0.0.1:")
+    assert "dask dashboard: http://" in p.stderr
+    cells = load_atlas(cfg).cells()
+    assert [(c["box"], c["targets"], c["seed"]) for c in first["cells"]] == \
+        [(list(c.box), list(c.targets), c.seed) for c in cells]
+    assert all(c["worker"].startswith("tcp://") for c in first["cells"])
+    # the same cells one by one with `deltalib design`
+    for rec, cell in zip(first["cells"], cells):
+        toml = write(tmp_path, cell_toml(cell), f"{cell.name}.toml")
+        d = run("design", "--config", str(toml), "--json")
+        assert d.returncode == 0, d.stderr
+        sel = json.loads(d.stdout)["selected"]
+        got = rec["selected"]
+        for k in ("a", "b", "R", "r", "eps_d_deg", "kappa_W", "eta_W"):
+            assert got[k] == pytest.approx(sel[k], rel=1e-12, abs=0), (cell.name, k)
+        assert got["axis"] == sel["level2"]["axis"]
+        assert rec["pareto_size"] == len(json.loads(d.stdout)["pareto"])
+    # one file per cell, with its config and version; the table readable by pandas and dask
+    for cell in cells:
+        data = json.loads((out / f"{cell.name}.json").read_text())
+        assert data["version"] == __version__ and data["seed"] == cell.seed
+        assert config_from_dict(data["config"]) == cell.config
+    import dask.dataframe as dd
+    import pandas as pd
+    df = pd.read_csv(out / TABLE_NAME)
+    assert len(df) == 4 and list(df["seed"]) == [1, 2, 1, 2]
+    assert list(df["eps_d_deg"]) == [c["selected"]["eps_d_deg"] for c in first["cells"]]
+    assert dd.read_csv(out / TABLE_NAME).compute()["kappa_W"].tolist() == df["kappa_W"].tolist()
+    assert not list(out.glob(".*.tmp"))
+    # a second run reuses all four cells and computes none
+    p = run("atlas", "--config", str(cfg), "--out", str(out), "--workers", "2", "--json")
+    assert p.returncode == 0, p.stderr
+    second = json.loads(p.stdout)
+    assert second["computed"] == 0 and second["reused"] == 4
+    assert second["cells"] == first["cells"]
+    # a cell from another version is computed again, the others are reused
+    f = out / f"{cells[2].name}.json"
+    data = json.loads(f.read_text())
+    data["version"] = "0.0.0"
+    f.write_text(json.dumps(data))
+    p = run("atlas", "--config", str(cfg), "--out", str(out), "--workers", "2", "--json")
+    third = json.loads(p.stdout)
+    assert third["computed"] == 1 and third["reused"] == 3
+    assert third["cells"][2]["selected"] == first["cells"][2]["selected"]
+    assert json.loads(f.read_text())["version"] == __version__
+
+
+def test_changed_config_is_not_reused(tmp_path):
+    """A cell file of another config (a different GA mutation rate) is not reused."""
+    from deltalib.atlas import AtlasStore
+    a = atlas_from_dict(__import__("tomllib").loads(TINY))
+    b = atlas_from_dict(__import__("tomllib").loads(TINY.replace("generations = 3", "generations = 3\nmutation = 0.1")))
+    store = AtlasStore(tmp_path)
+    ca, cb = a.cells()[0], b.cells()[0]
+    assert ca.name == cb.name
+    store.save(ca, {"selected": None, "pareto_size": 0, "error": "x", "seconds": 0.0, "worker": "w", "pid": 1})
+    assert store.load(ca) is not None and store.load(cb) is None
+
+
+@pytest.fixture(scope="module")
+def slow_reference():
+    """The SLOW atlas's selected designs, computed here cell by cell without Dask."""
+    import tomllib
+
+    from deltalib.design import design
+    cells = atlas_from_dict(tomllib.loads(SLOW)).cells()
+    return {c.name: design(c.config).selected for c in cells}
+
+
+def _same(rec, member):
+    sel = rec["selected"]
+    return (sel is not None and sel["eps_d_deg"] == member.eps_d_deg
+            and [sel[k] for k in "abRr"] == [member.geometry.a, member.geometry.b, member.geometry.R,
+                                            member.geometry.r])
+
+
+def test_interrupted_run_resumes_to_the_same_atlas(tmp_path, slow_reference):
+    cfg = write(tmp_path, SLOW)
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "deltalib", "atlas", "--config", str(cfg), "--out", str(out),
+                             "--workers", "2", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    deadline = time.time() + 120
+    while not list(out.glob("box*.json")):
+        assert proc.poll() is None and time.time() < deadline, "no cell finished"
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the whole process group
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert stdout == "" and stderr.strip().splitlines()[-1] == "interrupted"
+    assert "Traceback" not in stderr
+    done = list(out.glob("box*.json"))
+    assert 1 <= len(done) < 4
+    p = run("atlas", "--config", str(cfg), "--out", str(out), "--workers", "2", "--json")
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout)
+    assert res["reused"] == len(done) and res["computed"] == 4 - len(done)
+    names = [c.name for c in load_atlas(cfg).cells()]
+    assert all(_same(rec, slow_reference[n]) for rec, n in zip(res["cells"], names))
+
+
+def test_killed_worker_still_yields_the_complete_atlas(tmp_path, slow_reference):
+    atlas = load_atlas(write(tmp_path, SLOW))
+    killed = {}
+
+    def kill_one(futures):
+        # wait until a worker is inside a cell, then SIGKILL its process
+        client = futures[0].client
+        deadline = time.time() + 60
+        while True:
+            busy = {w: ts for w, ts in client.processing().items() if ts}
+            if busy or time.time() > deadline:
+                break
+            time.sleep(0.05)
+        assert busy, "no cell started"
+        pids = client.run(os.getpid)
+        addr = sorted(busy)[0]
+        time.sleep(0.5)  # well inside the cell, which takes seconds
+        killed["pid"], killed["tasks"] = pids[addr], set(busy[addr])
+        os.kill(pids[addr], signal.SIGKILL)
+
+    with atlas_client(workers=2, dashboard_address=":0") as (client, threads):
+        res = run_atlas(atlas, tmp_path / "out", client, numba_threads=threads, submitted=kill_one)
+    assert killed and res.computed == 4 and res.reused == 0
+    assert len(list((tmp_path / "out").glob("box*.json"))) == 4
+    assert killed["pid"] not in {c["pid"] for c in res.cells}  # its cell was run again elsewhere
+    names = [c.name for c in atlas.cells()]
+    assert all(_same(rec, slow_reference[n]) for rec, n in zip(res.cells, names))
+
+
+@pytest.mark.parametrize("atlas_section, message", [
+    ("boxes = []", "config key atlas.boxes = [] is empty"),
+    ("seeds = [1, 2.5]", "config key atlas.seeds[1] = 2.5 must be a non-negative integer"),
+    ("targets = [0.1, 0.1, 0.2]", "config key atlas.targets[0] = 0.1 must be a list of three numbers"),
+    ("boxes = 'big'", "config key atlas.boxes = 'big' must be a list"),
+    ("sizes = [[1, 2, 3]]", "unknown config key atlas.sizes"),
+])
+def test_bad_atlas_section_is_one_line_and_status_2(tmp_path, atlas_section, message):
+    cfg = write(tmp_path, f"[ga]\npopulation = 8\n[atlas]\n{atlas_section}\n")
+    p = run("atlas", "--config", str(cfg), "--out", str(tmp_path / "out"))
+    assert p.returncode == 2 and p.stdout == ""
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], p.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_design_still_rejects_an_atlas_section(tmp_path):
+    cfg = write(tmp_path, TINY)
+    p = run("design", "--config", str(cfg))
+    assert p.returncode == 2 and "unknown config section [atlas]" in p.stderr
+
+
+def test_bad_options(tmp_path):
+    cfg = write(tmp_path, TINY)
+    p = run("atlas", "--config", str(cfg), "--out", str(tmp_path), "--workers", "0")
+    assert p.returncode == 2 and "--workers must be a positive integer, got 0" in p.stderr
+    p = run("atlas", "--config", str(cfg), "--out", str(tmp_path), "--workers", "2",
+            "--scheduler", "tcp://127.0.0.1:1")
+    assert p.returncode == 2 and "--workers is for the local cluster" in p.stderr
+    p = run("atlas", "--config", str(tmp_path / "missing.toml"), "--out", str(tmp_path))
+    assert p.returncode == 2 and "does not exist" in p.stderr
