@@ -12,4 +12,5 @@ chapters:
   - file: notebooks/06_case_study
   - file: notebooks/07_interval_validation
   - file: notebooks/08_tolerances
+  - file: notebooks/09_design_atlas
   - file: book/references

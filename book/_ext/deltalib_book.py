@@ -49,7 +49,7 @@ def _check_versions(app, config):
 _THESIS_EQ = re.compile(r"^eq-(\d+)-(\d+)(?:-(\d+))?$")
 #: Thesis chapter of each page; equations of ours (not in the thesis) are numbered
 #: N.a, N.b, ... within that chapter, in reading order.
-_PAGE_CHAPTER = {"01": 2, "02": 3, "03": 4, "04": 5, "05": 5, "06": 6, "07": 6, "08": 7}
+_PAGE_CHAPTER = {"01": 2, "02": 3, "03": 4, "04": 5, "05": 5, "06": 6, "07": 6, "08": 7, "09": 8}
 _LETTERS = "abcdefghijklmnopqrstuvwxyz"
 
 
