@@ -233,3 +233,24 @@ def test_bad_options(tmp_path):
     assert p.returncode == 2 and "--workers is for the local cluster" in p.stderr
     p = run("atlas", "--config", str(tmp_path / "missing.toml"), "--out", str(tmp_path))
     assert p.returncode == 2 and "does not exist" in p.stderr
+
+
+def test_cells_go_to_a_running_cluster_given_its_scheduler(tmp_path):
+    """--scheduler: the cells run on an existing cluster (here one started by the test)."""
+    import tomllib
+
+    from distributed import LocalCluster
+
+    from deltalib.design import design
+    cfg = write(tmp_path, TINY)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0") as cluster:
+        addr = cluster.scheduler_address
+        p = run("atlas", "--config", str(cfg), "--out", str(tmp_path / "out"), "--scheduler", addr, "--json")
+        worker_addrs = set(cluster.scheduler_info["workers"])
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout)
+    assert res["scheduler"] == addr and res["computed"] == 4
+    assert {c["worker"] for c in res["cells"]} <= worker_addrs
+    assert "dask dashboard" not in p.stderr
+    for rec, cell in zip(res["cells"], atlas_from_dict(tomllib.loads(TINY)).cells()):
+        assert rec["selected"]["eps_d_deg"] == design(cell.config).selected.eps_d_deg
