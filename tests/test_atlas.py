@@ -254,3 +254,28 @@ def test_cells_go_to_a_running_cluster_given_its_scheduler(tmp_path):
     assert "dask dashboard" not in p.stderr
     for rec, cell in zip(res["cells"], atlas_from_dict(tomllib.loads(TINY)).cells()):
         assert rec["selected"]["eps_d_deg"] == design(cell.config).selected.eps_d_deg
+
+
+def test_a_requirement_without_design_is_a_finished_cell(tmp_path):
+    """A box no geometry within the side constraints reaches: selected None, the reason kept,
+    an empty row in the table; a feasible cell beside it as design() gives it."""
+    import tomllib
+
+    import pandas as pd
+
+    from deltalib.atlas import AtlasStore, run_cell
+    from deltalib.design import DesignError, design
+    a = atlas_from_dict(tomllib.loads(TINY.replace("[[40, 40, 30], [30, 30, 20]]", "[[150, 150, 100], [40, 40, 30]]")
+                                      .replace("seeds = [1, 2]", "seeds = [1]")))
+    big, ok = a.cells()
+    with pytest.raises(DesignError) as exc:
+        design(big.config)
+    store = AtlasStore(tmp_path)
+    records = {c.name: store.save(c, run_cell(c.config.as_dict())) for c in (big, ok)}
+    assert records[big.name]["selected"] is None and records[big.name]["error"] == str(exc.value)
+    assert records[ok.name]["selected"]["eps_d_deg"] == design(ok.config).selected.eps_d_deg
+    store.write_table([big, ok], records, ["kappa_W", "eta_W"])
+    df = pd.read_csv(tmp_path / TABLE_NAME)
+    assert list(df["feasible"]) == [False, True]
+    assert df["eps_d_deg"].isna().tolist() == [True, False]
+    assert df["error"].iloc[0].startswith("Level 1 found no feasible design")
