@@ -7,7 +7,8 @@ The atlas is 2 boxes x 1 accuracy level x ``--seeds`` seeds of the case study at
 GA settings.  It prints, all measured in this run:
 
 * the wall time of the cells run one after the other with plain
-  :func:`deltalib.design.design` calls in this process (numba on one thread);
+  :func:`deltalib.design.design` calls, in a process of their own with the workers'
+  environment (numba, OpenMP and BLAS on one thread);
 * the wall time of the same atlas on a :class:`distributed.LocalCluster` with 1 and with 2
   worker processes (one thread each, numba on one thread per worker, so that the cells
   themselves cost the same), from the submission of the cells to the last result stored,
@@ -26,11 +27,13 @@ import argparse
 import json
 import os
 import platform
+import subprocess
 import sys
 import tempfile
 import time
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), ".."))
+sys.path.insert(0, ROOT)
 
 from deltalib import casestudy  # noqa: E402
 from deltalib.atlas import Atlas, atlas_client, run_atlas  # noqa: E402
@@ -52,21 +55,31 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
 
-    import numba
-
     base = DesignConfig(population=args.population, generations=args.generations, grid=args.grid)
     atlas = Atlas(base, ((30.0, 30.0, 20.0), casestudy.BOX), (casestudy.TARGETS,),
                   tuple(range(1, args.seeds + 1)))
     cells = atlas.cells()
     design(base.replace(generations=1))  # compile (or load the cache) outside the timings
 
-    numba.set_num_threads(1)
-    t_plain = float("inf")
-    for _ in range(args.repeat):
-        t = time.perf_counter()
-        plain = [design(c.config).selected.eps_d_deg for c in cells]
-        t_plain = min(t_plain, time.perf_counter() - t)
-    numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+    # the plain calls run in a process of their own with the workers' environment (one
+    # numba thread, one OpenMP / BLAS thread), so that only the cluster differs
+    code = (
+        "import json, sys, time\n"
+        "from deltalib.config import config_from_dict\n"
+        "from deltalib.design import design\n"
+        "cfgs = [config_from_dict(d) for d in json.loads(sys.stdin.read())]\n"
+        "design(cfgs[0].replace(generations=1))\n"
+        f"best = float('inf')\n"
+        f"for _ in range({args.repeat}):\n"
+        "    t = time.perf_counter(); eps = [design(c).selected.eps_d_deg for c in cfgs]\n"
+        "    best = min(best, time.perf_counter() - t)\n"
+        "print(json.dumps({'seconds': best, 'eps': eps}))\n")
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+           "PYTHONPATH": os.pathsep.join(p for p in (ROOT, os.environ.get("PYTHONPATH")) if p)}
+    done = subprocess.run([sys.executable, "-c", code], input=json.dumps([c.config.as_dict() for c in cells]),
+                          capture_output=True, text=True, env=env, check=True)
+    plain_out = json.loads(done.stdout)
+    t_plain, plain = plain_out["seconds"], plain_out["eps"]
 
     runs = {}
     for n in (1, 2):

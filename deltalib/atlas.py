@@ -318,12 +318,26 @@ def atlas_client(scheduler: str | None = None, workers: int | None = None, *,
         return
     n = workers or (os.cpu_count() or 1)
     threads = local_threads(n) if numba_threads is None else numba_threads
-    # The worker processes ignore SIGINT (inherited at spawn): Ctrl-C on a terminal reaches
-    # the whole process group, and it is this process that stops the cluster cleanly.
-    with _sigint_ignored():
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=dashboard_address, silence_logs=logging.ERROR,
-                               env={"NUMBA_NUM_THREADS": str(threads), "OMP_NUM_THREADS": "1"})
+    # NUMBA_NUM_THREADS joins Dask's pre-spawn environment (OMP, MKL, OpenBLAS on one thread)
+    # so that it is set before a worker imports numba; Dask sets these in this process's
+    # environment while it spawns, so the previous value is put back afterwards.  The
+    # worker processes ignore SIGINT (inherited at spawn): Ctrl-C on a terminal reaches the
+    # whole process group, and it is this process that stops the cluster cleanly.
+    import dask
+
+    pre = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
+    pre["NUMBA_NUM_THREADS"] = str(threads)
+    saved = {k: os.environ.get(k) for k in pre}
+    try:
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": pre}), _sigint_ignored():
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=dashboard_address, silence_logs=logging.ERROR)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
     try:
         client = Client(cluster)
         try:
