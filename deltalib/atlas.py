@@ -329,7 +329,10 @@ def atlas_client(scheduler: str | None = None, workers: int | None = None, *,
     pre["NUMBA_NUM_THREADS"] = str(threads)
     saved = {k: os.environ.get(k) for k in pre}
     try:
-        with dask.config.set({"distributed.nanny.pre-spawn-environ": pre}), _sigint_ignored():
+        # Dask's statistical profiler samples every thread's stack every 10 ms under the
+        # GIL, a cost to the pure-Python parts of the GA; the dashboard works without it.
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": pre,
+                              "distributed.worker.profile.enabled": False}), _sigint_ignored():
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                    dashboard_address=dashboard_address, silence_logs=logging.ERROR)
     finally:
