@@ -33,8 +33,11 @@ import csv
 import io
 import itertools
 import json
+import logging
 import math
 import os
+import signal
+import threading
 import time
 import tomllib
 from dataclasses import dataclass
@@ -43,6 +46,7 @@ from typing import Callable
 
 from . import __version__
 from .config import ConfigError, DesignConfig, config_from_dict
+from .design import DesignError, design
 
 __all__ = ["ATLAS_KEYS", "Atlas", "Cell", "AtlasStore", "AtlasResult", "split_atlas",
            "atlas_from_dict", "load_atlas", "run_cell", "run_atlas", "atlas_client",
@@ -183,8 +187,6 @@ def run_cell(config_dict: dict, numba_threads: int | None = None) -> dict:
     ``pareto_size``, ``seconds`` (wall time of the cascade), ``worker`` (the Dask worker's
     address), ``pid``.  ``numba_threads``: numba's thread count in this process, set so
     that the workers of one machine do not oversubscribe its cores (None: unchanged)."""
-    from .design import DesignError, design
-
     if numba_threads is not None:
         import numba
         numba.set_num_threads(max(1, min(int(numba_threads), numba.config.NUMBA_NUM_THREADS)))
@@ -281,9 +283,6 @@ def local_threads(n_workers: int) -> int:
 
 @contextlib.contextmanager
 def _sigint_ignored():
-    import signal
-    import threading
-
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -305,9 +304,7 @@ def atlas_client(scheduler: str | None = None, workers: int | None = None, *,
     :class:`distributed.LocalCluster` starts with ``workers`` worker processes (default:
     the cores), one thread each; numba's threads per worker default to
     :func:`local_threads`.  Client and cluster are closed on exit, also on Ctrl-C."""
-    import logging
-
-    from distributed import Client, LocalCluster
+    from distributed import Client, LocalCluster  # optional, heavy: loaded to run an atlas
 
     if scheduler is not None:
         client = Client(scheduler, timeout=timeout)

@@ -20,6 +20,7 @@ import time
 import numpy as np
 from tqdm import tqdm
 
+from . import atlas as _atlas
 from . import casestudy
 from . import objectives as _objectives
 from . import tolerance as tl
@@ -319,7 +320,6 @@ class AtlasProgress:
 
 def cmd_atlas(args):
     """The design atlas (deltalib.atlas): one cascade per box x targets x seed, on Dask."""
-    from . import atlas as _atlas
 
     if args.workers is not None and args.workers < 1:
         raise CLIError(f"--workers must be a positive integer, got {args.workers}")
