@@ -1,0 +1,321 @@
+"""The usable workspace: the part of W a real machine can work in.
+
+W (:mod:`deltalib.workspace`) is every pose the three legs can reach.  A machine can use
+only the poses that it reaches from its home pose without passing through a singularity
+and without changing its working mode (the knee posture of each leg, the IK branch) or its
+assembly mode (the FK solution), and that keep its joints within their travel.  This
+module owns that test, built from the public models:
+
+* working mode: the sign of each J_theta,ii = a sin(theta_2i - theta_1i) sin(theta_3i)
+  (eq. 2.38) as at home.  It changes sign only through J_theta,ii = 0, a type I (serial)
+  singularity, so equal signs with a margin mean the same knee posture;
+* assembly mode: the sign of det Jp as at home, and FK(IK(P)) = P.  det Jp changes sign
+  only through a type II (parallel) singularity, where the three distal links are
+  parallel to one plane;
+* margins: the normalised measures of :func:`deltalib.kinematics.singularity_measures`,
+  ``type1 >= min_type1`` and ``type2 >= min_type2`` (both in [0, 1]);
+* joint limits (optional): ``theta1_range_deg = (lo, hi)``, the motor's travel, and
+  ``passive_cone_deg``, the ball joints' cone (defined at :func:`passive_angles`);
+* connected to home: on a grid, the usable points are the connected component (6-
+  neighbour) of the grid point nearest home.
+
+Everything is vectorised on numpy.  A box W_P about home is usable when every point of a
+grid over it passes (the box is convex and contains home, so connection is implied).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .errors import InputError
+from .geometry import Geometry, as_points
+from .kinematics import fk, ik, jacobian_factors
+from .workspace import box_grid
+
+__all__ = [
+    "Limits",
+    "check_limits",
+    "PoseCheck",
+    "pose_check",
+    "passive_angles",
+    "usable_grid",
+    "BoxUsable",
+    "box_usable",
+    "RayProfile",
+    "ray_profile",
+    "COARSE_GRID",
+]
+
+#: Grid of W_P on which Level 1 evaluates the margins (x, y, z points).
+COARSE_GRID = (11, 11, 9)
+
+
+class Limits(NamedTuple):
+    """Margins and joint limits of the usable workspace.
+
+    ``min_type1``, ``min_type2``: smallest allowed normalised singularity measures, in
+    [0, 1].  ``theta1_range_deg``: (lo, hi) in degrees for every actuated angle theta_1i,
+    or None.  ``passive_cone_deg``: half-angle in degrees of the ball joints' cone (see
+    :func:`passive_angles`), or None.
+    """
+
+    min_type1: float = 0.0
+    min_type2: float = 0.0
+    theta1_range_deg: tuple | None = None
+    passive_cone_deg: float | None = None
+
+    @property
+    def trivial(self) -> bool:
+        """No margin and no joint limit: the thesis's problem (nothing to check)."""
+        return (self.min_type1 == 0.0 and self.min_type2 == 0.0
+                and self.theta1_range_deg is None and self.passive_cone_deg is None)
+
+
+def check_limits(min_type1=0.0, min_type2=0.0, theta1_range_deg=None, passive_cone_deg=None,
+                 *, prefix: str = "") -> Limits:
+    """Validate margins and joint limits; one :class:`InputError` line naming key and value."""
+    def number(key, v, lo, hi):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
+                or not np.isfinite(v) or not lo <= float(v) <= hi:
+            raise InputError(f"{prefix}{key} = {v!r} must be a number in [{lo:g}, {hi:g}]")
+        return float(v)
+    m1 = number("min_type1", min_type1, 0.0, 1.0)
+    m2 = number("min_type2", min_type2, 0.0, 1.0)
+    rng = None
+    if theta1_range_deg is not None:
+        if not isinstance(theta1_range_deg, (list, tuple)) or len(theta1_range_deg) != 2:
+            raise InputError(f"{prefix}theta1_range_deg = {theta1_range_deg!r} must be [lo, hi] in degrees")
+        lo, hi = (number("theta1_range_deg", v, -180.0, 180.0) for v in theta1_range_deg)
+        if not lo < hi:
+            raise InputError(f"{prefix}theta1_range_deg = {list(theta1_range_deg)!r} needs lo < hi")
+        rng = (lo, hi)
+    cone = None if passive_cone_deg is None else number("passive_cone_deg", passive_cone_deg, 0.0, 180.0)
+    if cone == 0.0:
+        raise InputError(f"{prefix}passive_cone_deg = {passive_cone_deg!r} must be positive")
+    return Limits(m1, m2, rng, cone)
+
+
+def _home_signs(geometry: Geometry):
+    n, dth = jacobian_factors(geometry, geometry.home)
+    det = float(np.linalg.det(n))
+    return np.sign(dth), np.sign(det), n
+
+
+def passive_angles(geometry: Geometry, points, theta1=None) -> np.ndarray:
+    """Ball-joint angles of the three legs in degrees, shape (..., 3).
+
+    Each ball joint is mounted so that at home its axis lies along the distal link there,
+    n_i(home).  The platform joint C_i's socket is fixed to the platform, which only
+    translates, so its axis stays n_i(home); the elbow joint B_i's socket is fixed to the
+    proximal link, so its axis is n_i(home) turned about the joint axis f_i by
+    theta_1i - theta_1i(home).  The value returned for leg i is the larger of the two
+    angles between the distal link n_i and these axes: the cone half-angle that leg i
+    needs at P.  ``passive_cone_deg`` bounds it.
+    """
+    P = as_points(points)
+    if theta1 is None:
+        theta1 = ik(geometry, P)
+    n, _ = jacobian_factors(geometry, P, theta1)
+    n0, _ = jacobian_factors(geometry, geometry.home)
+    th0 = ik(geometry, geometry.home)
+    ang_c = np.degrees(np.arccos(np.clip(np.einsum("...ik,ik->...i", n, n0), -1.0, 1.0)))
+    # rotate n0_i about f_i by d = theta1 - theta1(home); in the leg frame (e_i, f_i, z)
+    # the proximal link turns in the e_i z plane: (e, z) -> (e cos d - z sin d, e sin d + z cos d)
+    from .geometry import E
+    d = theta1 - th0
+    f = np.stack([-E[:, 1], E[:, 0], np.zeros(3)], axis=-1)
+    e0 = np.einsum("ik,ik->i", n0, E)
+    f0 = np.einsum("ik,ik->i", n0, f)
+    z0 = n0[:, 2]
+    ce, cz = e0 * np.cos(d) - z0 * np.sin(d), e0 * np.sin(d) + z0 * np.cos(d)
+    axis = ce[..., None] * E + f0[:, None] * f
+    axis[..., 2] += cz
+    ang_b = np.degrees(np.arccos(np.clip(np.einsum("...ik,...ik->...i", n, axis), -1.0, 1.0)))
+    return np.maximum(ang_b, ang_c)
+
+
+class PoseCheck(NamedTuple):
+    """Result of :func:`pose_check`, each array of shape (...,).
+
+    ``ok``: the pose passes every test below.  ``reachable``: in W.  ``type1``, ``type2``:
+    the normalised singularity measures (NaN outside W).  ``working``: every J_theta,ii has
+    its sign at home.  ``assembly``: det Jp has its sign at home and FK(IK(P)) = P.
+    ``joints``: within the joint limits (True when none are set).
+    """
+
+    ok: np.ndarray
+    reachable: np.ndarray
+    type1: np.ndarray
+    type2: np.ndarray
+    working: np.ndarray
+    assembly: np.ndarray
+    joints: np.ndarray
+
+
+def pose_check(geometry: Geometry, points, limits: Limits = Limits()) -> PoseCheck:
+    """Test every pose of ``points`` (..., 3) for the usable workspace (module notes)."""
+    P = as_points(points)
+    theta1, reach = ik(geometry, P, invalid="nan")
+    Ps = np.where(reach[..., None], P, geometry.home)
+    th = np.where(reach[..., None], theta1, 0.0)
+    n, dth = jacobian_factors(geometry, Ps, th)
+    det = np.einsum("...k,...k->...", n[..., 0, :], np.cross(n[..., 1, :], n[..., 2, :]))
+    s_dth, s_det, _ = _home_signs(geometry)
+    type1 = np.min(np.abs(dth), axis=-1) / geometry.a
+    type2 = np.abs(det)
+    working = np.all(np.sign(dth) == s_dth, axis=-1) & reach
+    back, ok_fk = fk(geometry, th, invalid="nan")
+    same = ok_fk & (np.linalg.norm(np.where(ok_fk[..., None], back, 0.0) - Ps, axis=-1)
+                    <= 1e-7 * (geometry.a + geometry.b))
+    assembly = (np.sign(det) == s_det) & same & reach
+    joints = reach.copy()
+    if limits.theta1_range_deg is not None:
+        lo, hi = np.radians(limits.theta1_range_deg)
+        joints &= np.all((th >= lo) & (th <= hi), axis=-1)
+    if limits.passive_cone_deg is not None:
+        joints &= np.all(passive_angles(geometry, Ps, th) <= limits.passive_cone_deg, axis=-1)
+    margins = (type1 >= limits.min_type1) & (type2 >= limits.min_type2) & (type1 > 0) & (type2 > 0)
+    ok = reach & working & assembly & joints & margins
+    nan = np.where(reach, 1.0, np.nan)
+    return PoseCheck(ok, reach, type1 * nan, type2 * nan, working, assembly, joints)
+
+
+def usable_grid(geometry: Geometry, grid, limits: Limits = Limits()):
+    """The usable points of a regular grid (nx, ny, nz, 3): ``(mask, check)``.
+
+    ``mask`` (nx, ny, nz) marks the points that pass :func:`pose_check` and are connected
+    (through 6-neighbours that pass) to the grid point nearest home; ``check`` is the
+    :class:`PoseCheck` of every point.
+    """
+    from scipy import ndimage
+
+    grid = np.asarray(grid, float)
+    if grid.ndim != 4 or grid.shape[-1] != 3:
+        raise InputError(f"grid must have shape (nx, ny, nz, 3); got {grid.shape}")
+    chk = pose_check(geometry, grid, limits)
+    labels, _ = ndimage.label(chk.ok)
+    d = np.linalg.norm(grid - geometry.home, axis=-1)
+    idx = np.unravel_index(np.argmin(d), d.shape)
+    lab = labels[idx]
+    mask = (labels == lab) if lab > 0 else np.zeros(d.shape, bool)
+    return mask, chk
+
+
+class BoxUsable(NamedTuple):
+    """Result of :func:`box_usable`.
+
+    ``usable``: every grid point of the box passes :func:`pose_check`.  ``in_w``: every
+    grid point is in W.  ``min_type1``, ``min_type2``: smallest measures over the grid
+    (NaN when a point is outside W).  ``first_bad``: a failing point, or None; ``reason``:
+    which test it fails ("outside W", "working mode", "assembly mode", "joint limits",
+    "type I margin", "type II margin"), or "".
+    """
+
+    usable: bool
+    in_w: bool
+    min_type1: float
+    min_type2: float
+    first_bad: np.ndarray | None
+    reason: str
+
+
+def box_usable(geometry: Geometry, size, center=None, *, n=COARSE_GRID,
+               limits: Limits = Limits()) -> BoxUsable:
+    """Is the box W_P (edge lengths ``size``, about ``center``, default home) usable?
+
+    Every point of an ``n`` grid over it (faces included) is tested by :func:`pose_check`;
+    since a sign change of J_theta,ii or det Jp between grid points needs a singularity,
+    a fine enough grid with positive margins finds every crossing.
+    """
+    center = geometry.home if center is None else center
+    pts = box_grid(size, center, n).reshape(-1, 3)
+    chk = pose_check(geometry, pts, limits)
+    in_w = bool(chk.reachable.all())
+    t1 = float(np.min(chk.type1)) if in_w else float("nan")
+    t2 = float(np.min(chk.type2)) if in_w else float("nan")
+    if chk.ok.all():
+        return BoxUsable(True, in_w, t1, t2, None, "")
+    i = int(np.argmax(~chk.ok))
+    if not chk.reachable[i]:
+        reason = "outside W"
+    elif not chk.working[i]:
+        reason = "working mode"
+    elif not chk.assembly[i]:
+        reason = "assembly mode"
+    elif not chk.joints[i]:
+        reason = "joint limits"
+    elif not chk.type1[i] >= limits.min_type1 or chk.type1[i] == 0:
+        reason = "type I margin"
+    else:
+        reason = "type II margin"
+    return BoxUsable(False, in_w, t1, t2, pts[i], reason)
+
+
+class RayProfile(NamedTuple):
+    """Quantities along a ray from a centre to the boundary of W (:func:`ray_profile`),
+    each of shape (n,).  ``s``: distance from the centre, length unit; ``fraction``: s
+    over the boundary distance.  ``kappa_s`` (length^2 / k), ``eta_s``: stiffness
+    indices (k = 1).  ``type1``, ``type2``: normalised singularity measures; ``det``: the
+    signed det Jp.  ``k_leg``: the largest stiffness along a distal link,
+    max_i n_i^T K n_i (k / length^2).  ``error``: the overall error of Algorithm 1 at
+    ``eps_rad`` (length unit), NaN where a corner cannot assemble.
+    """
+
+    s: np.ndarray
+    fraction: np.ndarray
+    points: np.ndarray
+    kappa_s: np.ndarray
+    eta_s: np.ndarray
+    type1: np.ndarray
+    type2: np.ndarray
+    det: np.ndarray
+    k_leg: np.ndarray
+    error: np.ndarray
+
+
+def ray_profile(geometry: Geometry, center, direction, fraction, *, eps_rad: float = 1.09e-3) -> RayProfile:
+    """kappa_s, eta_s, the error and both singularity measures along a ray of W.
+
+    ``fraction`` (n,) in [0, 1]: positions as fractions of the distance from ``center`` to
+    the boundary of W along ``direction`` (:func:`deltalib.accuracy.boundary_distance`).
+    Evaluated on numpy, point by point, so that singular poses give inf / NaN instead of
+    an error.
+    """
+    from .accuracy import boundary_distance, geometric_error
+
+    c = np.asarray(center, float)
+    d = np.asarray(direction, float)
+    d = d / np.linalg.norm(d)
+    f = np.asarray(fraction, float)
+    sb = float(boundary_distance(geometry, c, d))
+    s = f * sb
+    P = c + s[:, None] * d
+    theta1, reach = ik(geometry, P, invalid="nan")
+    th = np.where(reach[:, None], theta1, 0.0)
+    n, dth = jacobian_factors(geometry, np.where(reach[:, None], P, geometry.home), th)
+    det = np.einsum("...k,...k->...", n[:, 0], np.cross(n[:, 1], n[:, 2]))
+    # kappa_s = sigma_max(J)^2 and eta_s = (sigma_min(J) / sigma_max(J))^2 from the singular
+    # values of J = Jp^-1 J_theta, which stay accurate as J_theta,ii -> 0 (type I), where
+    # the eigenvalues of K = (J J^T)^-1 lose the small ones to rounding of the large.
+    adj = np.stack([np.cross(n[:, 1], n[:, 2]), np.cross(n[:, 2], n[:, 0]), np.cross(n[:, 0], n[:, 1])], axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        J = adj * (dth[:, None, :] / det[:, None, None])
+        finite = np.all(np.isfinite(J), axis=(-2, -1))
+        sv = np.linalg.svd(np.where(finite[:, None, None], J, 0.0), compute_uv=False)
+        kappa = np.where(finite, sv[:, 0] ** 2, np.inf)
+        eta = np.where(finite, (sv[:, -1] / sv[:, 0]) ** 2, 0.0)
+        # n_i^T K n_i = sum_j (n_i . n_j)^2 / J_theta,jj^2
+        k_leg = (np.einsum("nik,njk->nij", n, n) ** 2 / (dth * dth)[:, None, :]).sum(-1).max(-1)
+    kappa = np.where(reach, kappa, np.nan)
+    eta = np.where(reach, eta, np.nan)
+    k_leg = np.where(reach, k_leg, np.nan)
+    type1 = np.where(reach, np.min(np.abs(dth), axis=-1) / geometry.a, np.nan)
+    type2 = np.where(reach, np.abs(det), np.nan)
+    err = np.full(len(f), np.nan)
+    regular = reach & (type1 > 1e-9) & (type2 > 1e-9)
+    if regular.any():
+        e, ok = geometric_error(geometry, P[regular], eps_rad, invalid="nan", backend="numpy")
+        err[regular] = np.where(ok, e.overall, np.nan)
+    return RayProfile(s, f, P, kappa, eta, type1, type2, np.where(reach, det, np.nan), k_leg, err)
