@@ -45,6 +45,7 @@ __all__ = [
     "box_usable",
     "RayProfile",
     "ray_profile",
+    "input_box_type1",
     "COARSE_GRID",
 ]
 
@@ -319,3 +320,40 @@ def ray_profile(geometry: Geometry, center, direction, fraction, *, eps_rad: flo
         e, ok = geometric_error(geometry, P[regular], eps_rad, invalid="nan", backend="numpy")
         err[regular] = np.where(ok, e.overall, np.nan)
     return RayProfile(s, f, P, kappa, eta, type1, type2, np.where(reach, det, np.nan), k_leg, err)
+
+
+def _fk_near(geometry: Geometry, theta, P0):
+    """The FK solution nearer P0: :func:`deltalib.kinematics.fk`'s (larger z) or its mirror
+    in the plane of the three sphere centres (eq. 2.19).  Returns ``(points, assembled)``."""
+    from .geometry import E
+
+    P, ok = fk(geometry, theta, invalid="nan")
+    S = ((geometry.R - geometry.r) + geometry.a * np.cos(theta))[..., None] * E
+    S[..., 2] = geometry.a * np.sin(theta)
+    nrm = np.cross(S[..., 1, :] - S[..., 0, :], S[..., 2, :] - S[..., 0, :])
+    nrm = nrm / np.linalg.norm(nrm, axis=-1, keepdims=True)
+    dist = np.einsum("...k,...k->...", P - S[..., 0, :], nrm)
+    M = P - 2.0 * dist[..., None] * nrm
+    use_m = np.linalg.norm(M - P0, axis=-1) < np.linalg.norm(P - P0, axis=-1)
+    return np.where(use_m[..., None], M, P), ok
+
+
+def input_box_type1(geometry: Geometry, point, eps_rad: float, *, n: int = 11):
+    """Does the input box theta_0 +/- eps about P_0 contain a type I configuration?
+
+    The condition under which the largest error over the box is reached at a vertex
+    (Briot and Bonev 2008): no type I configuration inside the input box.  Tested on an
+    n x n x n grid of the box (vertices included), in the assembly mode of P_0: a leg's
+    J_theta,ii changing sign, or a box point that cannot assemble, means the box contains
+    one.  Returns ``(contains, smallest type I measure over the grid)``.
+    """
+    P0 = as_points(point, "point")
+    s = np.linspace(-1.0, 1.0, int(n))
+    grid = np.stack(np.meshgrid(s, s, s, indexing="ij"), -1).reshape(-1, 3)
+    th = ik(geometry, P0) + float(eps_rad) * grid
+    P, ok = _fk_near(geometry, th, P0)
+    if not ok.all():
+        return True, float("nan")
+    _, dth = jacobian_factors(geometry, P, th)
+    sg = np.sign(dth)
+    return bool(np.any(sg != sg[0])), float(np.min(np.abs(dth)) / geometry.a)

@@ -1,0 +1,133 @@
+"""The usable workspace (deltalib.usable): modes, margins, joint limits, connection."""
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from deltalib import Geometry, fk, ik
+from deltalib.errors import InputError
+from deltalib.kinematics import checked_factors, singularity_measures
+from deltalib.usable import (Limits, box_usable, check_limits, passive_angles, pose_check,
+                             usable_grid)
+from deltalib.workspace import box_grid, inside
+
+G = Geometry(a=30, b=70, R=20, r=10)
+FAR = np.array([-77.0, 0.0, 42.5])
+
+
+def _type2_point():
+    det = lambda s: checked_factors(G, G.home + s * (FAR - G.home), invalid="nan")[2]
+    return G.home + brentq(det, 0.5, 1.0, xtol=1e-14) * (FAR - G.home)
+
+
+def test_home_is_usable_and_far_pose_is_behind_a_type2_surface():
+    chk = pose_check(G, np.array([G.home, FAR]))
+    assert chk.ok[0] and chk.reachable.all()
+    assert not chk.assembly[1] and not chk.ok[1]
+    # independent: FK of IK does not return the far pose (the other assembly mode)
+    assert np.linalg.norm(fk(G, ik(G, FAR)) - FAR) > 1.0
+
+
+def test_box_crossing_a_type2_surface_is_rejected_although_inside_w():
+    size, center = (4.0, 4.0, 4.0), np.array([-62.0, 0.0, 4.0])
+    pts = box_grid(size, center, (9, 9, 9)).reshape(-1, 3)
+    assert inside(G, pts, strict=True).all()                     # every point is in W
+    # independent: det Jp takes both signs over the box, so a type II surface crosses it
+    det = checked_factors(G, pts, invalid="nan")[2]
+    assert det.min() < 0.0 < det.max()
+    res = box_usable(G, size, center, n=(9, 9, 9))
+    assert res.in_w and not res.usable and res.reason == "assembly mode"
+    # the thesis's test and the whole-box test accept it
+    from deltalib.workspace import box_check
+    chk = box_check(G, size, center)
+    assert chk.corners_inside and chk.box_inside
+    # the type II pose on the way to (-77, 0, 42.5) is in W but not usable
+    p2 = _type2_point()
+    assert inside(G, p2) and not pose_check(G, p2 + 0.01 * (FAR - G.home)).ok
+
+
+def test_margins_reject_and_report_minima():
+    box = (40.0, 40.0, 30.0)
+    res = box_usable(G, box, n=(11, 11, 9))
+    pts = box_grid(box, G.home, (11, 11, 9)).reshape(-1, 3)
+    t1, t2 = singularity_measures(G, pts)
+    assert res.usable
+    assert res.min_type1 == pytest.approx(t1.min()) and res.min_type2 == pytest.approx(t2.min())
+    tight = box_usable(G, box, n=(11, 11, 9), limits=Limits(min_type1=t1.min() + 1e-3))
+    assert not tight.usable and tight.reason == "type I margin"
+    tight2 = box_usable(G, box, n=(11, 11, 9), limits=Limits(min_type2=t2.min() + 1e-3))
+    assert not tight2.usable and tight2.reason == "type II margin"
+
+
+def test_joint_limits():
+    box = (40.0, 40.0, 30.0)
+    pts = box_grid(box, G.home, (5, 5, 5)).reshape(-1, 3)
+    th = np.degrees(ik(G, pts))
+    ok = box_usable(G, box, n=(5, 5, 5), limits=Limits(theta1_range_deg=(th.min() - 1, th.max() + 1)))
+    bad = box_usable(G, box, n=(5, 5, 5), limits=Limits(theta1_range_deg=(th.min() + 1, th.max() + 1)))
+    assert ok.usable and not bad.usable and bad.reason == "joint limits"
+    ang = passive_angles(G, pts)
+    assert np.allclose(passive_angles(G, G.home), 0.0, atol=1e-6)
+    assert box_usable(G, box, n=(5, 5, 5), limits=Limits(passive_cone_deg=ang.max() + 0.1)).usable
+    assert not box_usable(G, box, n=(5, 5, 5), limits=Limits(passive_cone_deg=ang.max() - 0.1)).usable
+
+
+def test_passive_angle_platform_side_independently():
+    """The platform joint's angle is the angle between the distal link at P and at home,
+    the elbow joint's the angle to the home link turned with the proximal link."""
+    from deltalib.geometry import E
+
+    def links(P):
+        th = ik(G, P)
+        B = (G.R + G.a * np.cos(th))[:, None] * E + np.outer(G.a * np.sin(th), [0, 0, 1])
+        C = P + G.r * E
+        return (C - B) / G.b, th
+
+    P = G.home + np.array([8.0, 3.0, -4.0])
+    n, th = links(P)
+    n0, th0 = links(G.home)
+    ang_c = np.degrees(np.arccos(np.einsum("ik,ik->i", n, n0)))
+    ang_b = []
+    for i in range(3):
+        e, f, z = E[i], np.array([-E[i, 1], E[i, 0], 0.0]), np.array([0.0, 0.0, 1.0])
+        d = th[i] - th0[i]
+        # rotation about f by d turning e towards z (theta positive downwards)
+        axis = (n0[i] @ e) * (np.cos(d) * e + np.sin(d) * z) + (n0[i] @ z) * (-np.sin(d) * e + np.cos(d) * z) \
+            + (n0[i] @ f) * f
+        ang_b.append(np.degrees(np.arccos(np.clip(n[i] @ axis, -1, 1))))
+    np.testing.assert_allclose(passive_angles(G, P), np.maximum(ang_c, ang_b), atol=1e-9)
+
+
+def test_usable_grid_is_connected_to_home():
+    xs = np.linspace(-100, 100, 41)
+    zs = np.linspace(0, 100, 21)
+    grid = np.stack(np.meshgrid(xs, [0.0], zs, indexing="ij"), -1)
+    mask, chk = usable_grid(G, grid)
+    i = np.unravel_index(np.argmin(np.linalg.norm(grid - G.home, axis=-1)), mask.shape)
+    assert mask[i]
+    assert mask.sum() <= chk.ok.sum() < chk.reachable.sum()      # the usable part is smaller than W
+    # independent flood fill from home over the points that pass
+    for limits in (Limits(), Limits(min_type1=0.2, min_type2=0.2)):
+        mask, chk = usable_grid(G, grid, limits)
+        seen, todo = {i}, [i]
+        while todo:
+            a = todo.pop()
+            for ax in range(3):
+                for step in (-1, 1):
+                    b = list(a); b[ax] += step; b = tuple(b)
+                    if 0 <= b[ax] < mask.shape[ax] and b not in seen and chk.ok[b]:
+                        seen.add(b); todo.append(b)
+        ref = np.zeros(mask.shape, bool)
+        ref[tuple(np.array(sorted(seen)).T)] = True
+        assert np.array_equal(mask, ref)
+
+
+@pytest.mark.parametrize("kw, word", [
+    (dict(min_type1=-0.1), "min_type1"), (dict(min_type2=1.5), "min_type2"),
+    (dict(theta1_range_deg=[10, -10]), "theta1_range_deg"), (dict(theta1_range_deg=[1]), "theta1_range_deg"),
+    (dict(passive_cone_deg=0), "passive_cone_deg"), (dict(min_type1=float("nan")), "min_type1"),
+])
+def test_check_limits_names_the_key(kw, word):
+    with pytest.raises(InputError, match=word):
+        check_limits(**kw)
+    assert check_limits().trivial and not check_limits(min_type1=0.1).trivial
