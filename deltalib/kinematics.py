@@ -148,7 +148,8 @@ def ik(geometry: Geometry, points, *, passive: bool = False, invalid: str = "rai
     with the smallest |theta_1i| is taken, always; for the usual designs and the lower
     workspace this is the knee-outward posture (criterion ii).  The rule is applied per
     leg and never silently changed.  theta_3i takes the + sign of eq. 2.5, in (0, pi);
-    the - sign gives the mirror posture of the parallelogram with the same theta_1i.
+    the - sign with theta_2i + pi describes the same posture (the same direction of
+    B_iC_i), not a different one.
     """
     _check_mode(invalid)
     u, v, w = leg_coordinates(geometry, points)
@@ -289,9 +290,11 @@ def singularity_measures(geometry: Geometry, points):
 
     ``type1`` = min_i |J_theta,ii| / a = min_i |sin(theta_2i - theta_1i) sin(theta_3i)|: zero
     when a leg is stretched or folded (A_iB_i parallel to B_iC_i seen along the axis), the
-    workspace boundary, where J_theta is singular (serial singularity).
+    workspace boundary, where J_theta is singular (serial singularity: the platform loses
+    the freedom along that distal link, and the stiffness along it grows without bound).
     ``type2`` = |det Jp|: zero when the three distal links lie parallel to one plane and
-    the platform gains a freedom (parallel singularity).  Returns ``(type1, type2)``, each
+    the platform gains a freedom (parallel singularity: K becomes singular, kappa_s and
+    the errors grow without bound; such surfaces run inside W).  Returns ``(type1, type2)``, each
     of shape (...,).  Raises :class:`UnreachableError` for points outside the workspace.
     """
     n, dtheta = jacobian_factors(geometry, points)

@@ -14,7 +14,12 @@ eta_s^W = min eta_s (eq. 3.11).
 
 Units: with lengths in L and angles in radians, K has units k / L^2 (k per rad^2 times
 rad^2 per L^2), so kappa_s scales with L^2: the same robot in mm has a stiffness index 100
-times the one in cm.  eta_s is scale-free.
+times the one in cm.  eta_s is scale-free.  With k in N m/rad and lengths in L = lambda m,
+K in N/mm is k (J J^T)^-1 / (1000 lambda^2) (10 k (J J^T)^-1 for cm); kappa_s is then a
+compliance, the largest deflection per unit force.  At a type I pose (a leg stretched)
+the stiffness along that distal link grows without bound and kappa_s = sigma_max(J)^2 / k
+stays finite; at a type II pose K is singular and kappa_s grows without bound.  The model
+is static (a constant load against the actuators' springs).
 """
 
 from __future__ import annotations
@@ -139,8 +144,9 @@ def _eigen(n, dtheta, det_jp, k):
 def stiffness_eigenvalues(geometry: Geometry, points, *, k: float = 1.0, invalid: str = "raise"):
     """Eigenvalues sigma_1 <= sigma_2 <= sigma_3 of K at points, shape (..., 3).
 
-    These are the semi-axis lengths of the stiffness ellipsoid (Fig. 3-5), units
-    k / length^2.  ``invalid="nan"`` returns ``(sigma, valid)``.
+    They are the semi-axes of the stiffness ellipsoid taken as the image {K u : |u| = 1}
+    of the unit sphere (Fig. 3-5); the ellipsoid of the quadratic form dP^T K dP = 1 has
+    semi-axes 1/sqrt(sigma_i) instead.  Units k / length^2.  ``invalid="nan"`` returns ``(sigma, valid)``.
     """
     k = _check_k(k)
     n, dtheta, det, valid = checked_factors(geometry, points, invalid=invalid)
@@ -222,7 +228,8 @@ def grid_indices(geometry: Geometry, xs, ys, zs, *, k: float = 1.0, backend: str
 
 
 class Ellipsoid(NamedTuple):
-    """Stiffness ellipsoid at a pose: ``semi_axes`` (3,) ascending (the eigenvalues of K)
+    """Stiffness ellipsoid at a pose, as the image of the unit sphere under K:
+    ``semi_axes`` (3,) ascending (the eigenvalues of K)
     and ``directions`` (3, 3) with the unit principal directions as columns."""
 
     semi_axes: np.ndarray
@@ -230,7 +237,8 @@ class Ellipsoid(NamedTuple):
 
 
 def ellipsoid(geometry: Geometry, point, *, k: float = 1.0) -> Ellipsoid:
-    """Semi-axes and principal directions of the stiffness ellipsoid at one pose (Fig. 3-5)."""
+    """Semi-axes and principal directions of the stiffness ellipsoid at one pose (Fig. 3-5),
+    the ellipsoid being the image of the unit sphere under K (semi-axes sigma_i)."""
     K = stiffness_matrix(geometry, np.asarray(point, float).reshape(3), k=k)
     w, V = np.linalg.eigh(K)
     return Ellipsoid(w, V)

@@ -10,7 +10,10 @@ eq. 2.39 with u_i = x cos phi_i + y sin phi_i + r - R and v_i = -x sin phi_i + y
 (The thesis prints the first bracket as ``x cos theta_1i + y cos theta_1i - R - r``: the
 angle there must be the leg's fixed position phi_i, the second cosine a sine, and the
 platform radius enters with the opposite sign of the base radius, since C_i = P + r e_i.)
-h_i is -1 times the discriminant of the inverse-kinematics quadratic of eq. 2.9, so
+h_i = 0 is a spindle torus when b > a, and h_i <= 0 the solid spindle torus minus its
+inner "lemon" (points within b of every point of the elbow's circle), not a plain solid
+torus.  W contains poses behind type II surfaces; :mod:`deltalib.usable` computes the
+part a machine can use.  h_i is -1 times the discriminant of the inverse-kinematics quadratic of eq. 2.9, so
 ``h_i <= 0`` and "ik succeeds" are the same test.
 
 A prescribed box W_P (eqs. 2.40-2.41) is checked two ways: the thesis's test of its eight
