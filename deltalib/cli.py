@@ -220,6 +220,8 @@ def cmd_design(args):
     for m in res.members:
         eps = "none" if m.level2 is None else f"{m.level2.eps_d_deg:.6g}"
         mark = "  <- selected" if m is res.selected else ("" if m.box_inside else "  (box leaves W)")
+        if not m.usable:
+            mark += "  (margins broken over the full grid)"
         lines.append(f"{m.geometry.a:9.4f} {m.geometry.b:9.4f} {m.geometry.R:9.4f} {m.geometry.r:9.4f} "
                      + " ".join(f"{m.objectives[n]:11.6g}" for n in names) + f" {eps:>10}{mark}")
     first = _objectives.get(names[0])
@@ -303,7 +305,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = command("stiffness", cmd_stiffness, "stiffness and condition indices at a point")
     add_geometry(p)
     p.add_argument("--point", type=triple, required=True, metavar="X,Y,Z")
-    p.add_argument("--k", type=number, default=1.0, help="actuator stiffness (default 1)")
+    p.add_argument("--k", type=number, default=1.0, metavar="K",
+                   help="actuator (joint) stiffness, torque per radian (default 1). K = k (J J^T)^-1 with "
+                        "J in length/rad, so kappa_s = 1/sigma_min(K) is in length^2 per unit of k: with "
+                        "k in N m/rad and lengths in metres, K is in N/m and kappa_s in m/N (a compliance); "
+                        "with lengths in L = lambda m, K in N/mm is k (J J^T)^-1 / (1000 lambda^2), "
+                        "i.e. 10 k (J J^T)^-1 for cm and 1000 k (J J^T)^-1 for mm")
     p = command("error", cmd_error, "maximum positioning errors at a point (geometric model)")
     add_geometry(p)
     p.add_argument("--point", type=triple, required=True, metavar="X,Y,Z")

@@ -21,6 +21,13 @@ Schema (all lengths in the geometry's unit, angles in degrees)::
                             # inside W (eq. 2.41); "box": the whole box (workspace.box_check).
                             # Either way the cascade selects only a member whose whole
                             # box is inside W (deltalib.design).
+    min_type1 = 0.0      # usable workspace (deltalib.usable), checked over W_P: smallest
+    min_type2 = 0.0      # type I / type II measure (kinematics.singularity_measures, in
+                         # [0, 1]); 0 and 0 with no joint limits is the thesis's problem
+    theta1_range_deg = [-60, 90]  # optional: travel of every actuated angle theta_1i
+    passive_cone_deg = 40  # optional: half-angle of the ball joints' cone, the largest
+                         # angle between a distal link and its joint's axis (the link's
+                         # direction at home; see deltalib.usable.passive_angles)
 
     [bounds]             # side constraints of section 6.1, [lower, upper]
     a = [5, 45]
@@ -65,7 +72,8 @@ THESIS_BOUNDS = casestudy.SIDE_CONSTRAINTS
 
 _SCHEMA = {
     "targets": ("dx", "dy", "dz"),
-    "workspace": ("box", "center", "grid", "constraint"),
+    "workspace": ("box", "center", "grid", "constraint", "min_type1", "min_type2",
+                  "theta1_range_deg", "passive_cone_deg"),
     "bounds": ("a", "b", "R", "r"),
     "ga": ("population", "generations", "crossover", "mutation", "seed"),
     "level1": ("objectives",),
@@ -143,6 +151,9 @@ class DesignConfig:
     ``grid``: grid points of W_P per axis.  ``constraint``: Level 1's workspace
     constraint, "corners" (the default, the thesis's test: the eight corners of W_P
     strictly inside W, eq. 2.41) or "box" (the whole box, :func:`deltalib.workspace.box_check`).
+    ``min_type1``, ``min_type2``, ``theta1_range_deg``, ``passive_cone_deg``: margins and
+    joint limits of the usable workspace (:class:`deltalib.usable.Limits`), constraints of
+    Level 1 over W_P (default: none, the thesis's problem).
     ``bounds``: side constraints as a dict name -> (lower, upper) for a, b, R, r.
     ``population``, ``generations``, ``crossover``, ``mutation``, ``seed``: NSGA-II (Table 6-3).
     ``objectives``: names of the Level 1 objectives (:data:`deltalib.objectives.OBJECTIVES`),
@@ -157,6 +168,10 @@ class DesignConfig:
     center: tuple | None = None
     grid: tuple = casestudy.GRID
     constraint: str = "corners"
+    min_type1: float = 0.0
+    min_type2: float = 0.0
+    theta1_range_deg: tuple | None = None
+    passive_cone_deg: float | None = None
     bounds: dict = field(default_factory=lambda: dict(THESIS_BOUNDS))
     population: int = casestudy.GA["population"]
     generations: int = casestudy.GA["generations"]
@@ -182,6 +197,17 @@ class DesignConfig:
         if self.constraint not in _CONSTRAINTS:
             raise ConfigError(f"config key workspace.constraint = {self.constraint!r}: "
                               f"choose one of {', '.join(map(repr, _CONSTRAINTS))}")
+        from .errors import InputError
+        from .usable import check_limits
+        try:
+            lim = check_limits(self.min_type1, self.min_type2, self.theta1_range_deg,
+                               self.passive_cone_deg, prefix="config key workspace.")
+        except InputError as exc:
+            raise ConfigError(str(exc)) from None
+        set_("min_type1", lim.min_type1)
+        set_("min_type2", lim.min_type2)
+        set_("theta1_range_deg", lim.theta1_range_deg)
+        set_("passive_cone_deg", lim.passive_cone_deg)
         if not isinstance(self.bounds, dict):
             raise ConfigError(f"config key bounds = {self.bounds!r} must be a table of a, b, R, r")
         unknown = sorted(set(self.bounds) - set(_SCHEMA["bounds"]))
@@ -207,6 +233,12 @@ class DesignConfig:
             raise ConfigError(f"config key level2.model = {self.error_model!r}: unknown error model "
                               f"(known: {', '.join(ERROR_MODELS)})")
 
+    @property
+    def limits(self):
+        """The margins and joint limits as a :class:`deltalib.usable.Limits`."""
+        from .usable import Limits
+        return Limits(self.min_type1, self.min_type2, self.theta1_range_deg, self.passive_cone_deg)
+
     def replace(self, **changes) -> "DesignConfig":
         """A copy with some fields changed (validated again)."""
         return replace(self, **changes)
@@ -216,7 +248,10 @@ class DesignConfig:
         return {
             "targets": dict(zip(("dx", "dy", "dz"), self.targets)),
             "workspace": {"box": list(self.box), "center": None if self.center is None else list(self.center),
-                          "grid": list(self.grid), "constraint": self.constraint},
+                          "grid": list(self.grid), "constraint": self.constraint,
+                          "min_type1": self.min_type1, "min_type2": self.min_type2,
+                          "theta1_range_deg": None if self.theta1_range_deg is None else list(self.theta1_range_deg),
+                          "passive_cone_deg": self.passive_cone_deg},
             "bounds": {k: list(v) for k, v in self.bounds.items()},
             "ga": {"population": self.population, "generations": self.generations,
                    "crossover": self.crossover, "mutation": self.mutation, "seed": self.seed},
@@ -229,6 +264,8 @@ _FIELD_OF = {
     ("targets", "dx"): None, ("targets", "dy"): None, ("targets", "dz"): None,
     ("workspace", "box"): "box", ("workspace", "center"): "center", ("workspace", "grid"): "grid",
     ("workspace", "constraint"): "constraint",
+    ("workspace", "min_type1"): "min_type1", ("workspace", "min_type2"): "min_type2",
+    ("workspace", "theta1_range_deg"): "theta1_range_deg", ("workspace", "passive_cone_deg"): "passive_cone_deg",
     ("ga", "population"): "population", ("ga", "generations"): "generations",
     ("ga", "crossover"): "crossover", ("ga", "mutation"): "mutation", ("ga", "seed"): "seed",
     ("level1", "objectives"): "objectives",

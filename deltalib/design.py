@@ -70,12 +70,16 @@ from .errors import DeltaError, GeometryError
 from .geometry import Geometry
 from .objectives import GridPoints
 from .stiffness import workspace_indices
+from .usable import box_usable
 from .workspace import box_check, box_corners, box_grid, h
 
 __all__ = [
     "DesignError",
     "PLACEHOLDER_F",
     "CONSTRAINT_NAMES",
+    "CONSTRAINT_NAMES_USABLE",
+    "constraint_names",
+    "usable_margin",
     "DeltaDesignProblem",
     "Level1Result",
     "Level2Result",
@@ -96,6 +100,36 @@ __all__ = [
 PLACEHOLDER_F = tuple(_objectives.OBJECTIVES[n].placeholder for n in _objectives.DEFAULT_OBJECTIVES)
 #: The three inequality constraints of Level 1 (feasible when <= 0), in order.
 CONSTRAINT_NAMES = ("assembly", "workspace", "grid")
+#: With margins or joint limits set (``config.limits`` not trivial) a fourth constraint,
+#: the usable workspace over a coarse grid of W_P (:data:`deltalib.usable.COARSE_GRID`).
+CONSTRAINT_NAMES_USABLE = CONSTRAINT_NAMES + ("usable",)
+
+
+def constraint_names(config: DesignConfig) -> tuple:
+    """The Level 1 constraints for ``config``: :data:`CONSTRAINT_NAMES`, plus "usable"
+    when margins or joint limits are set (with none set, nothing is checked: no cost)."""
+    return CONSTRAINT_NAMES if config.limits.trivial else CONSTRAINT_NAMES_USABLE
+
+
+def usable_margin(geometry: Geometry, config: DesignConfig, n=None) -> float:
+    """The "usable" constraint value (feasible when <= 0) over an ``n`` grid of W_P
+    (default :data:`deltalib.usable.COARSE_GRID`, 11 x 11 x 9): when every grid point is
+    in W, in home's working and assembly modes and within the joint limits,
+    max(min_type1 - smallest type I measure, min_type2 - smallest type II measure);
+    otherwise 1 + the fraction of grid points that fail those tests."""
+    from .usable import COARSE_GRID, pose_check
+
+    lim = config.limits
+    center = geometry.home if config.center is None else np.asarray(config.center, float)
+    pts = box_grid(config.box, center, COARSE_GRID if n is None else n).reshape(-1, 3)
+    chk = pose_check(geometry, pts, lim)
+    hard = chk.reachable & chk.working & chk.assembly & chk.joints
+    if not hard.all():
+        return 1.0 + float(np.mean(~hard))
+    t1, t2 = float(np.min(chk.type1)), float(np.min(chk.type2))
+    if t1 <= 0.0 or t2 <= 0.0:
+        return 1.0
+    return max(lim.min_type1 - t1, lim.min_type2 - t2)
 _AXES = ("x", "y", "z")
 _VAR_NAMES = ("a", "b", "R", "r")
 
@@ -135,7 +169,9 @@ def evaluate_design(geometry: Geometry, config: DesignConfig, axes=None, *, back
     ``G`` = three constraint values (:data:`CONSTRAINT_NAMES`), feasible when every one
     is <= 0: [assembly (|R + a - r| - b) / b, workspace margin max h_i / (4 a^2 b^2) at
     the corners (the default, the thesis's test) or over the box with
-    ``constraint="box"``, 0 if every grid point of W_P is reachable and regular else 1].
+    ``constraint="box"``, 0 if every grid point of W_P is reachable and regular else 1],
+    and with margins or joint limits set a fourth, :func:`usable_margin` over the coarse
+    grid (:func:`constraint_names`).
     ``axes``: the axes of the grid of W_P about the origin (precomputed by the
     optimiser); the objectives receive the grid as its axes
     (:class:`deltalib.objectives.GridPoints`), so the kappa_W / eta_W pass
@@ -152,14 +188,20 @@ def evaluate_design(geometry: Geometry, config: DesignConfig, axes=None, *, back
         g_ws = _corner_margin(geometry, config.box, center)
     else:
         g_ws = box_check(geometry, config.box, center).worst_h / (4.0 * a * a * b * b)
+    extra = () if config.limits.trivial else (None,)
     if g_ws >= 0.0:  # eq. 2.41 is strict: a corner on the boundary of W fails
-        return placeholder, (g_asm, max(g_ws, 1e-16), 1.0)
+        return placeholder, (g_asm, max(g_ws, 1e-16), 1.0) + (1.0,) * len(extra)
+    if extra:
+        g_us = usable_margin(geometry, config)
+        if g_us > 0.0:  # not usable: skip the objectives
+            return placeholder, (g_asm, g_ws, 1.0, g_us)
+        extra = (g_us,)
     axes = _grid_axes(config) if axes is None else axes
     points = GridPoints(*(ax + c for ax, c in zip(axes, center)))
     values = _objectives.evaluate(objs, geometry, points, backend=backend)
     if values is None:  # a grid point outside W or singular: the objectives do not exist
-        return placeholder, (g_asm, g_ws, 1.0)
-    return tuple(o.minimised(values[o.name]) for o in objs), (g_asm, g_ws, 0.0)
+        return placeholder, (g_asm, g_ws, 1.0) + extra
+    return tuple(o.minimised(values[o.name]) for o in objs), (g_asm, g_ws, 0.0) + extra
 
 
 def dominates(f1, f2) -> bool:
@@ -196,7 +238,7 @@ class Level1Result(_ByName):
     by the next (by increasing kappa_s^W for the default objectives);
     ``objectives``: dict name -> array of their values, in the order of
     ``config.objectives``; each chosen objective also reads as an attribute
-    (``eta_W``, ``kappa_W`` by default, eqs. 3.11, 3.9); ``constraints``: (n, 3)
+    (``eta_W``, ``kappa_W`` by default, eqs. 3.11, 3.9); ``constraints``: (n, 3), or (n, 4) with margins,
     constraint values of :func:`evaluate_design` (all <= 0); ``n_evaluations``: designs
     evaluated, as pymoo's evaluator counts them; ``seconds``: wall time; ``config``: the
     settings used.
@@ -234,7 +276,8 @@ class DeltaDesignProblem(Problem):
         self.objectives = _objectives.resolve(config.objectives)
         self.objective_names = tuple(o.name for o in self.objectives)
         self.axes = _grid_axes(config)
-        super().__init__(n_var=4, n_obj=len(self.objectives), n_ieq_constr=len(CONSTRAINT_NAMES),
+        self.constraint_names = constraint_names(config)
+        super().__init__(n_var=4, n_obj=len(self.objectives), n_ieq_constr=len(self.constraint_names),
                          xl=np.array([config.bounds[k][0] for k in _VAR_NAMES]),
                          xu=np.array([config.bounds[k][1] for k in _VAR_NAMES]), vtype=float)
 
@@ -247,7 +290,7 @@ class DeltaDesignProblem(Problem):
                 geom = Geometry(a=a, b=b, R=R, r=r)
             except GeometryError:  # cannot assemble at theta = 0
                 F[k] = placeholder
-                G[k] = ((abs(R + a - r) - b) / b, 1.0, 1.0)
+                G[k] = ((abs(R + a - r) - b) / b,) + (1.0,) * (self.n_ieq_constr - 1)
                 continue
             F[k], G[k] = evaluate_design(geom, self.config, self.axes, backend=self.backend)
         out["F"], out["G"] = F, G
@@ -325,7 +368,7 @@ def level1(config: DesignConfig | None = None, *, progress: Callable | bool | No
             close()
     seconds = time.perf_counter() - start
     opt = res.opt
-    G = np.empty((0, 3)) if opt is None else opt.get("G")
+    G = np.empty((0, problem.n_ieq_constr)) if opt is None else opt.get("G")
     feasible = np.all(G <= 0.0, axis=1)
     if not feasible.any():
         lo = {k: v for k, v in config.bounds.items()}
@@ -477,18 +520,24 @@ class Member(_ByName):
     objective also reads as an attribute, ``eta_W`` and ``kappa_W`` by default), its
     Level 2 answer ``level2`` (None, and ``level2_error`` says why, when Level 2 has no
     answer for it) and ``box_inside``, whether the whole box W_P lies inside W
-    (:func:`deltalib.workspace.box_check`)."""
+    (:func:`deltalib.workspace.box_check`).  ``min_type1``, ``min_type2``: the smallest
+    type I and type II measures over the full grid of W_P (NaN if a grid point is
+    outside W); ``usable``: the member keeps the config's margins and joint limits over
+    the full grid (:func:`deltalib.usable.box_usable`; always True when none are set)."""
 
     geometry: Geometry
     objectives: dict
     level2: Level2Result | None
     level2_error: str | None = None
     box_inside: bool = True
+    min_type1: float = float("nan")
+    min_type2: float = float("nan")
+    usable: bool = True
 
     @property
     def selectable(self) -> bool:
-        """Level 2 has an answer and the whole box is inside W."""
-        return self.level2 is not None and self.box_inside
+        """Level 2 has an answer, the whole box is inside W and the member is usable."""
+        return self.level2 is not None and self.box_inside and self.usable
 
     @property
     def eps_d_deg(self) -> float | None:
@@ -498,13 +547,18 @@ class Member(_ByName):
     def as_dict(self) -> dict:
         """JSON-ready: a, b, R, r; ``eta_W`` and ``kappa_W`` when they are objectives (the
         layout before objectives were named); ``objectives`` (name -> value); ``eps_d_deg``
-        (None without a Level 2 answer), ``box_inside``, ``level2_error`` (None or why)
+        (None without a Level 2 answer), ``box_inside``, ``min_type1`` and ``min_type2``
+        (smallest singularity measures over the full grid of W_P, None if a grid point is
+        outside W), ``usable``, ``level2_error`` (None or why)
         and ``level2`` (:meth:`Level2Result.as_dict`, with the limiting ``axis``, or None)."""
         d = self.geometry.as_dict()
         d.update({k: float(self.objectives[k]) for k in ("eta_W", "kappa_W") if k in self.objectives})
         d["objectives"] = {k: float(v) for k, v in self.objectives.items()}
         d["eps_d_deg"] = self.eps_d_deg
         d["box_inside"] = bool(self.box_inside)
+        d["min_type1"] = None if not np.isfinite(self.min_type1) else float(self.min_type1)
+        d["min_type2"] = None if not np.isfinite(self.min_type2) else float(self.min_type2)
+        d["usable"] = bool(self.usable)
         d["level2_error"] = self.level2_error
         d["level2"] = None if self.level2 is None else self.level2.as_dict()
         return d
@@ -543,8 +597,11 @@ def design(config: DesignConfig | None = None, *, progress: Callable | bool | No
     widgets in a notebook, text on a terminal); or None.  ``backend``: the kernels'
     backend ("numpy", "numba", "auto").  Level 2 uses ``config.error_model``.
 
-    The selected member is, among the members whose whole box is inside W and for which
-    Level 2 has an answer, the one with the largest eps_d; ties go to the better first
+    Every member carries its smallest type I and type II measures over the full grid of
+    W_P; members that break the config's margins or joint limits there (Level 1 checks
+    them on a coarse grid only) are kept in ``members`` but marked ``usable=False`` and
+    never selected.  The selected member is, among the members whose whole box is inside
+    W, that are usable, and for which Level 2 has an answer, the one with the largest eps_d; ties go to the better first
     objective, then the next (the smaller kappa_s^W with the default objectives).
     Raises :class:`DesignError` if no member is selectable.
     """
@@ -568,13 +625,15 @@ def _design(config: DesignConfig, progress, backend: str) -> DesignResult:
     for k, g in enumerate(l1.geometries):
         values = {name: float(l1.objectives[name][k]) for name in names}
         inside = box_check(g, config.box, config.center).box_inside
+        us = box_usable(g, config.box, config.center, n=config.grid, limits=config.limits)
+        keep = dict(min_type1=us.min_type1, min_type2=us.min_type2, usable=us.usable)
         try:
             res = level2(g, config.targets, box=config.box, center=config.center,
                          grid=config.grid, eps_deg=config.eps_deg, model=config.error_model,
                          backend=backend)
-            members.append(Member(g, values, res, None, inside))
+            members.append(Member(g, values, res, None, inside, **keep))
         except DesignError as exc:
-            members.append(Member(g, values, None, str(exc), inside))
+            members.append(Member(g, values, None, str(exc), inside, **keep))
         if progress:
             progress("level2", k + 1, len(l1))
     ok = [m for m in members if m.selectable]
@@ -582,8 +641,9 @@ def _design(config: DesignConfig, progress, backend: str) -> DesignResult:
         if all(m.level2 is None for m in members):
             raise DesignError("Level 2 has no answer for any Pareto member: " + members[0].level2_error)
         raise DesignError(f"no Pareto member is selectable: of {len(members)} members, "
-                          f"{sum(m.box_inside for m in members)} have the whole box inside W and "
-                          f"{sum(m.level2 is not None for m in members)} a Level 2 answer, but none both")
+                          f"{sum(m.box_inside for m in members)} have the whole box inside W, "
+                          f"{sum(m.usable for m in members)} keep the margins over the full grid and "
+                          f"{sum(m.level2 is not None for m in members)} a Level 2 answer, but none all three")
     objs = _objectives.resolve(names)
     selected = min(ok, key=lambda m: (-m.level2.eps_d_rad,
                                       *(float(o.better_first(m.objectives[o.name])) for o in objs)))

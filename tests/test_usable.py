@@ -131,3 +131,63 @@ def test_check_limits_names_the_key(kw, word):
     with pytest.raises(InputError, match=word):
         check_limits(**kw)
     assert check_limits().trivial and not check_limits(min_type1=0.1).trivial
+
+
+# --- margins in the design cascade ---------------------------------------------------------
+from deltalib import design as design_mod  # noqa: E402
+from deltalib.config import ConfigError, DesignConfig, config_from_dict  # noqa: E402
+
+
+@pytest.mark.parametrize("table, key", [
+    ({"min_type1": 1.5}, "workspace.min_type1"), ({"min_type2": "a"}, "workspace.min_type2"),
+    ({"theta1_range_deg": [30, 10]}, "workspace.theta1_range_deg"),
+    ({"passive_cone_deg": -5}, "workspace.passive_cone_deg"),
+])
+def test_config_rejects_bad_margins_naming_the_key(table, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        config_from_dict({"workspace": table})
+
+
+def test_config_margins_round_trip():
+    c = config_from_dict({"workspace": {"min_type1": 0.1, "min_type2": 0.2, "theta1_range_deg": [-40, 80],
+                                        "passive_cone_deg": 45}})
+    assert c.limits == Limits(0.1, 0.2, (-40.0, 80.0), 45.0)
+    ws = c.as_dict()["workspace"]
+    assert ws["min_type1"] == 0.1 and ws["theta1_range_deg"] == [-40.0, 80.0] and ws["passive_cone_deg"] == 45.0
+    assert DesignConfig().limits.trivial
+
+
+def test_trivial_margins_cost_nothing(monkeypatch):
+    """With no margin and no joint limit the usable check is never run."""
+    def boom(*a, **k):
+        raise AssertionError("usable check ran")
+    monkeypatch.setattr(design_mod, "usable_margin", boom)
+    cfg = DesignConfig(grid=(8, 8, 5))
+    f, gv = design_mod.evaluate_design(Geometry(**dict(zip("abRr", (39.9863, 79.9235, 10.0166, 9.9834)))), cfg)
+    assert len(gv) == 3
+    assert design_mod.DeltaDesignProblem(cfg).n_ieq_constr == 3
+    assert design_mod.DeltaDesignProblem(cfg.replace(min_type2=0.1)).n_ieq_constr == 4
+
+
+def test_usable_margin_matches_pose_check():
+    g = Geometry(a=40.0, b=60.0, R=12.0, r=9.0)
+    cfg = DesignConfig(min_type1=0.05, min_type2=0.05)
+    pts = box_grid(cfg.box, g.home, (11, 11, 9)).reshape(-1, 3)
+    t1, t2 = singularity_measures(g, pts)
+    assert design_mod.usable_margin(g, cfg) == pytest.approx(max(0.05 - t1.min(), 0.05 - t2.min()))
+
+
+@pytest.mark.parametrize("backend", ["numpy", "auto"])
+def test_design_with_margins_members_keep_them_over_the_full_grid(backend):
+    cfg = DesignConfig(population=8, generations=4, grid=(16, 16, 9), min_type1=0.15, min_type2=0.3, seed=3)
+    res = design_mod.design(cfg, backend=backend)
+    assert any(m.usable for m in res.members)
+    for m in res.members:
+        pts = box_grid(cfg.box, m.geometry.home, cfg.grid).reshape(-1, 3)
+        t1, t2 = singularity_measures(m.geometry, pts)           # independent of deltalib.usable
+        assert m.min_type1 == pytest.approx(t1.min()) and m.min_type2 == pytest.approx(t2.min())
+        assert m.usable == bool(t1.min() >= 0.15 and t2.min() >= 0.3 and pose_check(m.geometry, pts).ok.all())
+        d = m.as_dict()
+        assert d["min_type1"] == pytest.approx(t1.min()) and d["min_type2"] == pytest.approx(t2.min())
+    assert res.selected.usable
+    assert res.level1.constraints.shape[1] == 4 and np.all(res.level1.constraints <= 0)
