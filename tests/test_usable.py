@@ -191,3 +191,27 @@ def test_design_with_margins_members_keep_them_over_the_full_grid(backend):
         assert d["min_type1"] == pytest.approx(t1.min()) and d["min_type2"] == pytest.approx(t2.min())
     assert res.selected.usable
     assert res.level1.constraints.shape[1] == 4 and np.all(res.level1.constraints <= 0)
+
+
+def test_cli_design_json_carries_the_measures_and_rejects_bad_margins(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "deltalib", *args], capture_output=True, text=True,
+                              timeout=300)
+    cfg = tmp_path / "m.toml"
+    cfg.write_text("[workspace]\ngrid = [6, 6, 4]\nmin_type1 = 0.15\nmin_type2 = 0.3\n"
+                   "[ga]\npopulation = 8\ngenerations = 3\nseed = 2\n")
+    p = run("design", "--config", str(cfg), "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    for m in out["pareto"]:
+        g = Geometry(a=m["a"], b=m["b"], R=m["R"], r=m["r"])
+        t1, t2 = singularity_measures(g, box_grid((40, 40, 30), g.home, (6, 6, 4)).reshape(-1, 3))
+        assert m["min_type1"] == pytest.approx(t1.min()) and m["min_type2"] == pytest.approx(t2.min())
+    assert out["selected"]["min_type1"] >= 0.15 and out["selected"]["min_type2"] >= 0.3
+    cfg.write_text("[workspace]\nmin_type2 = 3\n")
+    p = run("design", "--config", str(cfg), "--json")
+    assert p.returncode == 2 and "workspace.min_type2" in p.stderr and len(p.stderr.strip().splitlines()) == 1
