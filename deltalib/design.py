@@ -70,6 +70,7 @@ from .errors import DeltaError, GeometryError
 from .geometry import Geometry
 from .objectives import GridPoints
 from .stiffness import workspace_indices
+from .kinematics import singularity_measures
 from .usable import box_usable
 from .workspace import box_check, box_corners, box_grid, h
 
@@ -616,6 +617,20 @@ def design(config: DesignConfig | None = None, *, progress: Callable | bool | No
             close()
 
 
+def _member_measures(g: Geometry, config: DesignConfig) -> dict:
+    """Smallest type I / type II measures of a member over the full grid of W_P, and
+    whether it keeps the config's margins and joint limits there.  With none set only
+    the measures are computed (the modes and limits are not checked: the thesis's problem)."""
+    if config.limits.trivial:
+        try:
+            t1, t2 = singularity_measures(g, prescribed_points(g, config.box, config.center, config.grid))
+        except DeltaError:  # a grid point outside W
+            return dict(min_type1=float("nan"), min_type2=float("nan"), usable=True)
+        return dict(min_type1=float(t1.min()), min_type2=float(t2.min()), usable=True)
+    us = box_usable(g, config.box, config.center, n=config.grid, limits=config.limits)
+    return dict(min_type1=us.min_type1, min_type2=us.min_type2, usable=us.usable)
+
+
 def _design(config: DesignConfig, progress, backend: str) -> DesignResult:
     start = time.perf_counter()
     cb1 = None if not progress else (lambda i, n: progress("level1", i, n))
@@ -625,8 +640,7 @@ def _design(config: DesignConfig, progress, backend: str) -> DesignResult:
     for k, g in enumerate(l1.geometries):
         values = {name: float(l1.objectives[name][k]) for name in names}
         inside = box_check(g, config.box, config.center).box_inside
-        us = box_usable(g, config.box, config.center, n=config.grid, limits=config.limits)
-        keep = dict(min_type1=us.min_type1, min_type2=us.min_type2, usable=us.usable)
+        keep = _member_measures(g, config)
         try:
             res = level2(g, config.targets, box=config.box, center=config.center,
                          grid=config.grid, eps_deg=config.eps_deg, model=config.error_model,

@@ -215,3 +215,12 @@ def test_cli_design_json_carries_the_measures_and_rejects_bad_margins(tmp_path):
     cfg.write_text("[workspace]\nmin_type2 = 3\n")
     p = run("design", "--config", str(cfg), "--json")
     assert p.returncode == 2 and "workspace.min_type2" in p.stderr and len(p.stderr.strip().splitlines()) == 1
+
+
+def test_design_without_margins_reports_the_measures_too():
+    cfg = DesignConfig(population=8, generations=3, grid=(10, 10, 6), seed=4)
+    res = design_mod.design(cfg)
+    assert res.level1.constraints.shape[1] == 3
+    for m in res.members:
+        t1, t2 = singularity_measures(m.geometry, box_grid(cfg.box, m.geometry.home, cfg.grid).reshape(-1, 3))
+        assert m.usable and m.min_type1 == pytest.approx(t1.min()) and m.min_type2 == pytest.approx(t2.min())
