@@ -51,7 +51,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable, NamedTuple
+from typing import Callable
 
 import numpy as np
 from pymoo.algorithms.moo.nsga2 import NSGA2
@@ -69,7 +69,6 @@ from .config import DesignConfig
 from .errors import DeltaError, GeometryError
 from .geometry import Geometry
 from .objectives import GridPoints
-from .stiffness import workspace_indices
 from .kinematics import singularity_measures
 from .usable import box_usable
 from .workspace import box_check, box_corners, box_grid, h

@@ -32,9 +32,7 @@ import concurrent.futures
 import functools
 import http.server
 import os
-import shutil
 import statistics
-import tempfile
 import threading
 from pathlib import Path
 from urllib.parse import urlsplit
