@@ -62,8 +62,9 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from . import casestudy
-from .errors import DeltaError
+from .errors import DeltaError, InputError
 from .objectives import DEFAULT_ERROR_MODEL, DEFAULT_OBJECTIVES, ERROR_MODELS, OBJECTIVES
+from .usable import Limits, check_limits
 
 __all__ = ["ConfigError", "DesignConfig", "load_config", "config_from_dict", "THESIS_BOUNDS"]
 
@@ -197,8 +198,6 @@ class DesignConfig:
         if self.constraint not in _CONSTRAINTS:
             raise ConfigError(f"config key workspace.constraint = {self.constraint!r}: "
                               f"choose one of {', '.join(map(repr, _CONSTRAINTS))}")
-        from .errors import InputError
-        from .usable import check_limits
         try:
             lim = check_limits(self.min_type1, self.min_type2, self.theta1_range_deg,
                                self.passive_cone_deg, prefix="config key workspace.")
@@ -236,7 +235,6 @@ class DesignConfig:
     @property
     def limits(self):
         """The margins and joint limits as a :class:`deltalib.usable.Limits`."""
-        from .usable import Limits
         return Limits(self.min_type1, self.min_type2, self.theta1_range_deg, self.passive_cone_deg)
 
     def replace(self, **changes) -> "DesignConfig":

@@ -64,13 +64,13 @@ from scipy import optimize
 
 from . import casestudy
 from . import objectives as _objectives
-from .accuracy import workspace_errors
+from .accuracy import geometric_error, workspace_errors
 from .config import DesignConfig
 from .errors import DeltaError, GeometryError
 from .geometry import Geometry
 from .objectives import GridPoints
 from .kinematics import singularity_measures
-from .usable import box_usable
+from .usable import COARSE_GRID, box_usable, pose_check
 from .workspace import box_check, box_corners, box_grid, h
 
 __all__ = [
@@ -117,7 +117,6 @@ def usable_margin(geometry: Geometry, config: DesignConfig, n=None) -> float:
     in W, in home's working and assembly modes and within the joint limits,
     max(min_type1 - smallest type I measure, min_type2 - smallest type II measure);
     otherwise 1 + the fraction of grid points that fail those tests."""
-    from .usable import COARSE_GRID, pose_check
 
     lim = config.limits
     center = geometry.home if config.center is None else np.asarray(config.center, float)
@@ -499,7 +498,6 @@ def error_curves(geometry: Geometry, points, eps_rad) -> np.ndarray:
 def worst_error_points(geometry: Geometry, points, eps_rad: float, *, chunk: int = 65536):
     """Where over ``points`` each axis's error is largest: ``(locations, values)``, each
     shape (3,) per axis x, y, z (locations (3, 3), one point per row)."""
-    from .accuracy import geometric_error
 
     P = np.asarray(points, float).reshape(-1, 3)
     best = np.full(3, -np.inf)

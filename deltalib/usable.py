@@ -29,8 +29,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .accuracy import boundary_distance, geometric_error
 from .errors import InputError
-from .geometry import Geometry, as_points
+from .geometry import E, Geometry, as_points
 from .kinematics import fk, ik, jacobian_factors
 from .workspace import box_grid
 
@@ -124,7 +125,6 @@ def passive_angles(geometry: Geometry, points, theta1=None) -> np.ndarray:
     ang_c = np.degrees(np.arccos(np.clip(np.einsum("...ik,ik->...i", n, n0), -1.0, 1.0)))
     # rotate n0_i about f_i by d = theta1 - theta1(home); in the leg frame (e_i, f_i, z)
     # the proximal link turns in the e_i z plane: (e, z) -> (e cos d - z sin d, e sin d + z cos d)
-    from .geometry import E
     d = theta1 - th0
     f = np.stack([-E[:, 1], E[:, 0], np.zeros(3)], axis=-1)
     e0 = np.einsum("ik,ik->i", n0, E)
@@ -284,8 +284,6 @@ def ray_profile(geometry: Geometry, center, direction, fraction, *, eps_rad: flo
     Evaluated on numpy, point by point, so that singular poses give inf / NaN instead of
     an error.
     """
-    from .accuracy import boundary_distance, geometric_error
-
     c = np.asarray(center, float)
     d = np.asarray(direction, float)
     d = d / np.linalg.norm(d)
@@ -325,8 +323,6 @@ def ray_profile(geometry: Geometry, center, direction, fraction, *, eps_rad: flo
 def _fk_near(geometry: Geometry, theta, P0):
     """The FK solution nearer P0: :func:`deltalib.kinematics.fk`'s (larger z) or its mirror
     in the plane of the three sphere centres (eq. 2.19).  Returns ``(points, assembled)``."""
-    from .geometry import E
-
     P, ok = fk(geometry, theta, invalid="nan")
     S = ((geometry.R - geometry.r) + geometry.a * np.cos(theta))[..., None] * E
     S[..., 2] = geometry.a * np.sin(theta)
