@@ -333,11 +333,7 @@ def atlas_client(scheduler: str | None = None, workers: int | None = None, *,
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                    dashboard_address=dashboard_address, silence_logs=logging.ERROR)
     finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        _restore_environ(saved)
     try:
         client = Client(cluster)
         try:
@@ -346,6 +342,18 @@ def atlas_client(scheduler: str | None = None, workers: int | None = None, *,
             client.close()
     finally:
         cluster.close()
+        # a nanny that restarts a dead worker sets the pre-spawn environment in this
+        # process again; numba here would then refuse its own thread count
+        _restore_environ(saved)
+
+
+def _restore_environ(saved: dict) -> None:
+    """Put the environment variables ``saved`` (name -> value, None: unset) back."""
+    for k, v in saved.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
 
 
 @dataclass

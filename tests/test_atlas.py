@@ -191,8 +191,13 @@ def test_killed_worker_still_yields_the_complete_atlas(tmp_path, slow_reference)
         killed["pid"], killed["tasks"] = pids[addr], set(busy[addr])
         os.kill(pids[addr], signal.SIGKILL)
 
+    keys = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+    environ_before = {k: os.environ.get(k) for k in keys}
     with atlas_client(workers=2, dashboard_address=":0") as (client, threads):
         res = run_atlas(atlas, tmp_path / "out", client, numba_threads=threads, submitted=kill_one)
+    # the nanny that restarted the worker set the workers' environment in this process
+    # too; it is put back, or numba here would refuse its thread count ever after
+    assert {k: os.environ.get(k) for k in keys} == environ_before
     assert killed and res.computed == 4 and res.reused == 0
     assert len(list((tmp_path / "out").glob("box*.json"))) == 4
     assert killed["pid"] not in {c["pid"] for c in res.cells}  # its cell was run again elsewhere
