@@ -39,13 +39,12 @@ import os
 import signal
 import threading
 import time
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
 from . import __version__
-from .config import ConfigError, DesignConfig, config_from_dict
+from .config import ConfigError, DesignConfig, config_from_dict, read_toml
 from .design import DesignError, design
 
 __all__ = ["ATLAS_KEYS", "Atlas", "Cell", "AtlasStore", "AtlasResult", "split_atlas",
@@ -160,15 +159,7 @@ def atlas_from_dict(data: dict) -> Atlas:
 
 def load_atlas(path) -> Atlas:
     """Read an atlas config (TOML: the design config's sections plus ``[atlas]``)."""
-    path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"config file {str(path)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config file {str(path)!r} is not valid TOML: {exc}") from None
-    return atlas_from_dict(data)
+    return atlas_from_dict(read_toml(path))
 
 
 # --- one cell -------------------------------------------------------------------------

@@ -66,7 +66,7 @@ from .errors import DeltaError, InputError
 from .objectives import DEFAULT_ERROR_MODEL, DEFAULT_OBJECTIVES, ERROR_MODELS, OBJECTIVES
 from .usable import Limits, check_limits
 
-__all__ = ["ConfigError", "DesignConfig", "load_config", "config_from_dict", "THESIS_BOUNDS"]
+__all__ = ["ConfigError", "DesignConfig", "load_config", "config_from_dict", "read_toml", "THESIS_BOUNDS"]
 
 #: Side constraints of section 6.1 (the text; the Appendix GA script uses others).
 THESIS_BOUNDS = casestudy.SIDE_CONSTRAINTS
@@ -298,15 +298,20 @@ def config_from_dict(data: dict, base: DesignConfig | None = None) -> DesignConf
     return replace(base, **changes)
 
 
-def load_config(path) -> DesignConfig:
-    """Read a TOML design configuration (see the module docstring for the schema)."""
+def read_toml(path) -> dict:
+    """The tables of the TOML file ``path``; a missing file or invalid TOML raises
+    :class:`ConfigError` naming the file."""
     path = Path(path)
     try:
         with path.open("rb") as fh:
-            data = tomllib.load(fh)
+            return tomllib.load(fh)
     except FileNotFoundError:
         raise ConfigError(f"config file {str(path)!r} does not exist") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config file {str(path)!r} is not valid TOML: {exc}") from None
-    return config_from_dict(data)
+
+
+def load_config(path) -> DesignConfig:
+    """Read a TOML design configuration (see the module docstring for the schema)."""
+    return config_from_dict(read_toml(path))
 
