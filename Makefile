@@ -155,12 +155,17 @@ bench: $(VENV_STAMP)
 ## The report, $(MUTATE)/report.txt, counts the outcomes and shows every survivor's diff.
 MUTMUT_VERSION := 3.10.0
 MUTATE := $(BUILD)/mutate
-MODULES ?= deltalib/config.py deltalib/design.py deltalib/kinematics.py deltalib/workspace.py \
+MODULES ?= deltalib/config.py deltalib/design.py deltalib/level1.py deltalib/level2.py \
+           deltalib/sizing.py deltalib/runs.py deltalib/kinematics.py deltalib/workspace.py \
            deltalib/stiffness.py deltalib/accuracy.py deltalib/objectives.py
 MUTATE_JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 # the tests that cover each module
 MUTATE_TESTS_deltalib/config.py := tests/test_config.py
-MUTATE_TESTS_deltalib/design.py := tests/test_design.py tests/test_objectives.py tests/test_usable.py
+MUTATE_TESTS_deltalib/design.py := tests/test_design.py tests/test_objectives.py tests/test_usable.py tests/test_member_failure.py
+MUTATE_TESTS_deltalib/level1.py := tests/test_design.py tests/test_objectives.py tests/test_usable.py
+MUTATE_TESTS_deltalib/level2.py := tests/test_design.py tests/test_objectives.py tests/test_physics.py
+MUTATE_TESTS_deltalib/sizing.py := tests/test_memory.py
+MUTATE_TESTS_deltalib/runs.py := tests/test_checkpoint.py tests/test_design.py
 MUTATE_TESTS_deltalib/kinematics.py := tests/test_kinematics.py tests/test_error_index.py tests/test_physics.py tests/test_kernels.py
 MUTATE_TESTS_deltalib/workspace.py := tests/test_workspace.py tests/test_design.py
 MUTATE_TESTS_deltalib/stiffness.py := tests/test_stiffness.py tests/test_grid_indices.py tests/test_kernels.py

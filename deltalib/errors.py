@@ -28,6 +28,7 @@ __all__ = [
     "InputError",
     "UnreachableError",
     "AssemblyError",
+    "DesignError",
     "SingularityError",
     "RangeError",
     "first_bad_index",
@@ -79,6 +80,11 @@ class AssemblyError(DeltaError):
 
 class SingularityError(DeltaError):
     """A pose at (or numerically at) a type I or type II singularity."""
+
+
+class DesignError(DeltaError):
+    """The design problem has no answer as posed (no feasible design, targets that
+    cannot be met in the eps interval, ...); the message says which and why."""
 
 
 class RangeError(InputError):

@@ -10,6 +10,7 @@ import pytest
 
 from deltalib import checkpoint as ckm
 from deltalib import design as dz
+from deltalib import level1 as level1_mod
 from deltalib.checkpoint import Checkpoint, CheckpointError, write_atomic
 from deltalib.cli import main
 from deltalib.config import DesignConfig
@@ -86,7 +87,7 @@ def interrupt_at(stage, k):
 def test_level1_resumes_to_the_uninterrupted_pareto_set(tmp_path, monkeypatch):
     ref = dz.level1(SMALL)
     f = tmp_path / "l1.ck"
-    monkeypatch.setattr(dz, "CHECKPOINT_EVERY_S", 1e9)  # only the interrupt writes
+    monkeypatch.setattr(level1_mod, "CHECKPOINT_EVERY_S", 1e9)  # only the interrupt writes
     with pytest.raises(Stop):
         dz.level1(SMALL, progress=lambda i, n: interrupt_at("level1", 5)("level1", i, n), checkpoint=f)
     saved = dz._as_checkpoint(f, SMALL, "auto").load()
@@ -98,7 +99,7 @@ def test_level1_resumes_to_the_uninterrupted_pareto_set(tmp_path, monkeypatch):
     assert same(res, ref)
     assert seen[0] == 4 and seen[-1] == SMALL.generations and 1 not in seen  # resumed, not redone
     # the finished Level 1 is in the file: another call returns it without the GA
-    monkeypatch.setattr(dz, "NSGA2", None)
+    monkeypatch.setattr(level1_mod, "NSGA2", None)
     assert same(dz.level1(SMALL, checkpoint=f), ref)
 
 

@@ -135,6 +135,7 @@ def test_check_limits_names_the_key(kw, word):
 
 # --- margins in the design cascade ---------------------------------------------------------
 from deltalib import design as design_mod  # noqa: E402
+from deltalib import level1 as level1_mod  # noqa: E402
 from deltalib.config import ConfigError, DesignConfig, config_from_dict  # noqa: E402
 
 
@@ -161,7 +162,7 @@ def test_trivial_margins_cost_nothing(monkeypatch):
     """With no margin and no joint limit the usable check is never run."""
     def boom(*a, **k):
         raise AssertionError("usable check ran")
-    monkeypatch.setattr(design_mod, "usable_margin", boom)
+    monkeypatch.setattr(level1_mod, "usable_margin", boom)
     cfg = DesignConfig(grid=(8, 8, 5))
     f, gv = design_mod.evaluate_design(Geometry(**dict(zip("abRr", (39.9863, 79.9235, 10.0166, 9.9834)))), cfg)
     assert len(gv) == 3
@@ -321,7 +322,7 @@ def test_design_returns_only_members_that_keep_the_margins_over_the_whole_grid(b
     Pareto set holds designs that break the margins; the cascade must drop them, say why,
     and return only members that keep the margins at every point of the grid of W_P."""
     weak = design_mod.usable_margin
-    monkeypatch.setattr(design_mod, "usable_margin",
+    monkeypatch.setattr(level1_mod, "usable_margin",
                         lambda g, c, n=None: weak(g, c.replace(min_type1=0.05, min_type2=0.1), n))
     cfg = DesignConfig(population=12, generations=10, grid=(12, 12, 8), min_type1=0.15, min_type2=0.3, seed=2)
     res = design_mod.design(cfg, backend=backend)
