@@ -31,6 +31,7 @@ from scipy import optimize
 
 from . import backend as _backend
 from . import budget as _budget
+from . import interrupt
 from .errors import DeltaError, FirstBad, InputError, raise_first
 from .geometry import Geometry, as_points, check_far, from_unit, to_unit
 from .kernels.status import ERRORS, NO_ASSEMBLY
@@ -320,6 +321,7 @@ def workspace_errors(geometry: Geometry, points, eps_rad, *, chunk: int = 65536,
     bad = FirstBad()  # the first bad point of each class: nothing kept per point
     best = np.full(4, -np.inf)
     for start in range(0, len(flat), int(chunk)):
+        interrupt.check()  # a safe point between two chunks
         P0u, Pc, status, measure = _corner_positions(gs, flat[start:start + int(chunk)], eps)
         if not bad.note(status, measure, start):
             best = np.maximum(best, [x.max() for x in _bounds_from_positions(P0u, Pc)])

@@ -36,6 +36,7 @@ import json
 import logging
 import math
 import os
+import queue
 import signal
 import threading
 import time
@@ -43,7 +44,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from . import __version__
+from . import __version__, interrupt
 from .config import ConfigError, DesignConfig, config_from_dict, read_toml
 from .design import DesignError, design
 
@@ -272,16 +273,13 @@ def local_threads(n_workers: int) -> int:
     return max(1, (os.cpu_count() or 1) // max(1, n_workers))
 
 
-@contextlib.contextmanager
-def _sigint_ignored():
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
+def dask_setup(worker) -> None:
+    """Run in every worker process of a local cluster as it starts (Dask's ``preload`` of
+    this module), a restarted one too: ignore SIGINT.  Ctrl-C on a terminal reaches the
+    whole process group, and it is the client that stops the cluster cleanly (the
+    client's own handlers record the signal: :mod:`deltalib.interrupt`)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 @contextlib.contextmanager
@@ -309,8 +307,8 @@ def atlas_client(scheduler: str | None = None, workers: int | None = None, *,
     # NUMBA_NUM_THREADS joins Dask's pre-spawn environment (OMP, MKL, OpenBLAS on one thread)
     # so that it is set before a worker imports numba; Dask sets these in this process's
     # environment while it spawns, so the previous value is put back afterwards.  The
-    # worker processes ignore SIGINT (inherited at spawn): Ctrl-C on a terminal reaches the
-    # whole process group, and it is this process that stops the cluster cleanly.
+    # worker processes ignore SIGINT (dask_setup, preloaded): Ctrl-C on a terminal reaches
+    # the whole process group, and it is this process that stops the cluster cleanly.
     import dask
 
     pre = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
@@ -320,9 +318,10 @@ def atlas_client(scheduler: str | None = None, workers: int | None = None, *,
         # Dask's statistical profiler samples every thread's stack every 10 ms under the
         # GIL, a cost to the pure-Python parts of the GA; the dashboard works without it.
         with dask.config.set({"distributed.nanny.pre-spawn-environ": pre,
-                              "distributed.worker.profile.enabled": False}), _sigint_ignored():
+                              "distributed.worker.profile.enabled": False}):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   dashboard_address=dashboard_address, silence_logs=logging.ERROR)
+                                   dashboard_address=dashboard_address, silence_logs=logging.ERROR,
+                                   preload=[__name__])
     finally:
         _restore_environ(saved)
     try:
@@ -403,6 +402,30 @@ class AtlasResult:
                 "reused": self.reused, "scheduler": self.scheduler}
 
 
+#: Longest wait for a cell between two checks for Ctrl-C / SIGTERM, seconds.
+WAIT_S = 0.2
+
+
+def _completed(futures):
+    """The futures in the order they finish (a finished cell's result, an error, a
+    cancellation), like distributed's ``as_completed``; while waiting, a signal is acted
+    on every :data:`WAIT_S` seconds (:func:`deltalib.interrupt.check`), since the handlers
+    only record it and a wait without a timeout would never notice."""
+    done: queue.Queue = queue.Queue()
+    for fut in futures:
+        fut.add_done_callback(done.put)  # called from the client's thread
+    for _ in range(len(futures)):
+        while True:
+            interrupt.check()
+            try:
+                fut = done.get(timeout=WAIT_S)
+            except queue.Empty:
+                continue
+            break
+        yield fut
+
+
+@interrupt.deferring
 def run_atlas(atlas: Atlas, out_dir, client, *, numba_threads: int | None = None,
               progress: Callable | None = None, submitted: Callable | None = None) -> AtlasResult:
     """Run every cell of ``atlas`` not already finished in ``out_dir`` on the Dask
@@ -412,8 +435,6 @@ def run_atlas(atlas: Atlas, out_dir, client, *, numba_threads: int | None = None
     after each computed cell.  ``submitted(futures)`` is called once the cells are on the
     cluster (tests use it).  Returns an :class:`AtlasResult`; an error other than "no
     feasible design" in a cell is raised."""
-    from distributed import as_completed
-
     store = AtlasStore(out_dir)
     cells = atlas.cells()
     records = {}
@@ -437,7 +458,7 @@ def run_atlas(atlas: Atlas, out_dir, client, *, numba_threads: int | None = None
     if submitted:
         submitted(futures)
     try:
-        for fut in as_completed(futures):
+        for fut in _completed(futures):
             cell = by_key[fut.key]
             records[cell.name] = store.save(cell, fut.result())
             store.write_table(cells, records, objectives)

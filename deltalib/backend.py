@@ -21,6 +21,7 @@ from __future__ import annotations
 import os
 from importlib.util import find_spec
 
+from . import interrupt
 from .errors import DeltaError
 
 __all__ = ["BACKENDS", "HAVE_NUMBA", "select", "kernels", "threads"]
@@ -59,6 +60,9 @@ def kernels(module: str = "drivers"):
         # these import numba: an optional, heavy dependency
         if module == "drivers":
             from .kernels import drivers as loaded
+
+            # a signal is acted on between two compiled calls, never inside one
+            loaded.guard = interrupt.compiled
         elif module == "tolerance":
             from .kernels import tolerance as loaded
         elif module == "singular":

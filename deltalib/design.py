@@ -36,6 +36,7 @@ from . import objectives as _objectives
 from .config import DesignConfig
 from .errors import DeltaError, DesignError
 from .geometry import Geometry
+from . import interrupt
 from .interrupt import interrupt_in
 from .level1 import (CHECKPOINT_EVERY_S, CONSTRAINT_NAMES, CONSTRAINT_NAMES_USABLE, PLACEHOLDER_F,
                      ByName, DeltaDesignProblem, GenerationProgress, Level1Result, constraint_names,
@@ -176,6 +177,7 @@ class DesignResult:
 
 
 
+@interrupt.deferring
 def design(config: DesignConfig | None = None, *, progress: Callable | bool | None = None,
            backend: str = "auto", checkpoint=None) -> DesignResult:
     """The bi-level cascade: Level 1, Level 2 on every Pareto member, and the selection.

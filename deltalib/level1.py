@@ -44,7 +44,7 @@ from pymoo.core.problem import Problem
 from pymoo.operators.crossover.sbx import SBX
 from pymoo.operators.mutation.pm import PM
 
-from . import budget, casestudy
+from . import budget, casestudy, interrupt
 from . import objectives as _objectives
 from .config import DesignConfig
 from .errors import DesignError, GeometryError
@@ -259,6 +259,7 @@ class DeltaDesignProblem(Problem):
         G = np.empty((len(X), self.n_ieq_constr))
         placeholder = tuple(o.placeholder for o in self.objectives)
         for k, (a, b, R, r) in enumerate(X):
+            interrupt.check()  # a safe point between two designs
             try:
                 geom = Geometry(a=a, b=b, R=R, r=r)
             except GeometryError:  # cannot assemble at theta = 0
@@ -291,6 +292,7 @@ class GenerationProgress(Callback):
 CHECKPOINT_EVERY_S = 1.0
 
 
+@interrupt.deferring  # Ctrl-C in a notebook too is acted on at a safe point
 def level1(config: DesignConfig | None = None, *, progress: Callable | bool | None = None,
            backend: str = "auto", checkpoint=None) -> Level1Result:
     """Level 1 design by NSGA-II (sections 5.1, 6.1).
@@ -369,6 +371,7 @@ def _level1(config: DesignConfig, progress, backend: str, ck, saved) -> Level1Re
 
     try:
         while algorithm.has_next():
+            interrupt.check()  # and between two generations
             algorithm.next()
             if ck is not None:
                 snapshot, written = pickle.dumps(algorithm, protocol=pickle.HIGHEST_PROTOCOL), False

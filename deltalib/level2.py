@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import optimize
 
-from . import budget, casestudy
+from . import budget, casestudy, interrupt
 from . import objectives as _objectives
 from .accuracy import geometric_error, workspace_errors
 from .errors import DesignError
@@ -61,6 +61,7 @@ class Level2Result:
                 "notes": list(self.notes), "model": self.model}
 
 
+@interrupt.deferring
 def level2(geometry: Geometry, targets, *, box, center=None, grid=casestudy.GRID,
            eps_deg=casestudy.EPS_INTERVAL_DEG, xtol_rad: float = 1e-12,
            model=_objectives.DEFAULT_ERROR_MODEL, backend: str = "auto") -> Level2Result:
@@ -99,6 +100,7 @@ def level2(geometry: Geometry, targets, *, box, center=None, grid=casestudy.GRID
     cache: dict[float, np.ndarray] = {}
 
     def errors(eps: float) -> np.ndarray:
+        interrupt.check()  # a safe point: each of Brent's evaluations
         if eps not in cache:
             cache[eps] = np.asarray(largest(eps), float)
         return cache[eps]

@@ -47,6 +47,7 @@ from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
+from . import interrupt
 from .accuracy import first_order_error, workspace_errors
 from .errors import DeltaError
 from .geometry import Geometry
@@ -294,6 +295,7 @@ def _first_order(geometry: Geometry, points, backend: str, *, chunk: int = 65536
     P = np.asarray(points, float).reshape(-1, 3)
     s = np.full(3, -np.inf)
     for start in range(0, len(P), chunk):
+        interrupt.check()  # a safe point between two chunks
         e = first_order_error(geometry, P[start:start + chunk], 1.0)
         s = np.maximum(s, [e.dx.max(), e.dy.max(), e.dz.max()])
 

@@ -64,7 +64,7 @@ from scipy import optimize
 
 from . import backend as _backend
 from . import budget as _budget
-from . import casestudy
+from . import casestudy, interrupt
 from .errors import AssemblyError, DeltaError, InputError, SingularityError, UnreachableError
 from .geometry import E, Geometry, as_points, check_unscaled
 from .kinematics import ik
@@ -907,6 +907,7 @@ def certified(geometry: Geometry, tol, *, point=None, box=None, center=None, rto
     # the branch and bound: interval evaluations under codac's rounding only
     def bound(blo, bhi, d_guess):
         nonlocal n_boxes
+        interrupt.check()  # a safe point: before each sub-box's interval evaluation
         n_boxes += 1
         with codac_rounding():
             U, d, status = _sub_box_bound(c, fns, blo, bhi, t, d_guess)

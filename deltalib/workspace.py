@@ -31,7 +31,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy import optimize
 
-from . import budget, casestudy
+from . import budget, casestudy, interrupt
 from .errors import DeltaError, InputError, scaled_value
 from .geometry import Geometry, as_points, from_unit, to_unit
 from .kinematics import leg_coordinates
@@ -153,6 +153,7 @@ def grid_slabs(axes, max_points: int | None = None):
     plane = len(ys) * len(zs)
     step = max(1, int(SLAB_POINTS if max_points is None else max_points) // max(plane, 1))
     for i in range(0, len(xs), step):
+        interrupt.check()  # a safe point between two slabs
         yield i * plane, grid_of_axes(xs[i:i + step], ys, zs).reshape(-1, 3)
 
 

@@ -243,23 +243,18 @@ def cmd_atlas(args):
         raise CLIError("--workers is for the local cluster; the cluster at --scheduler has its own workers")
     spec = _atlas.load_atlas(args.config)
     progress = AtlasProgress() if (args.progress or not args.json) else None
-    try:
-        try:
-            with _atlas.atlas_client(args.scheduler, args.workers) as (client, threads):
-                if args.scheduler is None:
-                    print(f"dask dashboard: {client.dashboard_link}", file=sys.stderr, flush=True)
-                res = _atlas.run_atlas(spec, args.out, client, numba_threads=threads, progress=progress)
-        except (OSError, TimeoutError) as exc:
+    try:  # Ctrl-C / SIGTERM: the cluster closes on the way out, main() reports
+        with _atlas.atlas_client(args.scheduler, args.workers) as (client, threads):
             if args.scheduler is None:
-                raise
-            raise CLIError(f"cannot use the Dask scheduler at {args.scheduler!r}: {exc}") from None
-    except KeyboardInterrupt:
+                print(f"dask dashboard: {client.dashboard_link}", file=sys.stderr, flush=True)
+            res = _atlas.run_atlas(spec, args.out, client, numba_threads=threads, progress=progress)
+    except (OSError, TimeoutError) as exc:
+        if args.scheduler is None:
+            raise
+        raise CLIError(f"cannot use the Dask scheduler at {args.scheduler!r}: {exc}") from None
+    finally:
         if progress is not None:
             progress.close()
-        print("interrupted", file=sys.stderr, flush=True)
-        raise SystemExit(130) from None
-    if progress is not None:
-        progress.close()
     out = res.as_dict()
     names = list(spec.base.objectives)
     lines = [f"{'box':>16} {'targets':>20} {'seed':>4} {'a':>8} {'b':>8} {'R':>8} {'r':>8} "
@@ -407,10 +402,10 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
 EXIT_OK, EXIT_BUG, EXIT_INPUT = 0, 1, 2
 
 
-def _interrupted(exc: KeyboardInterrupt, state) -> int:
+def _interrupted(exc: KeyboardInterrupt) -> int:
     _interrupt.quiet()
     print("interrupted", file=sys.stderr, flush=True)
-    return _interrupt.exit_status(exc, state)
+    return _interrupt.exit_status(exc)
 
 
 def main(argv=None) -> int:
@@ -419,19 +414,22 @@ def main(argv=None) -> int:
     Ctrl-C (SIGINT) or SIGTERM at any point prints the one line ``interrupted`` on stderr
     and returns 130 or 143, without a traceback; what a command keeps on interruption
     (``design --checkpoint``, the atlas's finished cells) is written before it returns.
-    A bug prints one line naming the exception and returns 1."""
+    The signal is recorded when it arrives and acted on at the command's next safe point
+    (:mod:`deltalib.interrupt`), at the latest once the command has its answer, before
+    the answer is written.  A bug prints one line naming the exception and returns 1."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    with _interrupt.handlers() as state:
+    with _interrupt.handlers():
         try:
             try:
+                _interrupt.check()  # a signal during the imports (deltalib.entry)
                 args = parse_args(argv)
                 with budget.limited(getattr(args, "max_memory_gb", None), "--max-memory-gb"):
                     out, text = args.func(args)
+                _interrupt.check()  # arrived after the command's last safe point
             except BrokenPipeError as exc:  # --help (or other text) into a closed pipe
                 return output_error(exc)
-            except SystemExit as exc:  # --help, or a command that stopped on an interrupt itself
-                code = int(exc.code or 0)
-                return _interrupt.EXIT_SIGTERM if code == _interrupt.EXIT_SIGINT and state["term"] else code
+            except SystemExit as exc:  # --help
+                return int(exc.code or 0)
             except (CLIError, DeltaError) as exc:
                 print(f"deltalib: error: {exc}".replace("\n", " "), file=sys.stderr)
                 return EXIT_INPUT
@@ -439,13 +437,13 @@ def main(argv=None) -> int:
                 print("deltalib: error: out of memory; use a coarser grid, or a lower --max-memory-gb "
                       "so that such work is refused before it starts", file=sys.stderr)
                 return EXIT_INPUT
-            except Exception as exc:  # a bug (or an interrupt wrapped by compiled code)
+            except Exception as exc:  # a bug (or an interrupt wrapped by other code)
                 stop = _interrupt.interrupt_in(exc)
                 if stop is not None:
-                    return _interrupted(stop, state)
+                    return _interrupted(stop)
                 print(f"deltalib: internal error (please report it with the command line): "
                       f"{type(exc).__name__}: {exc}".replace("\n", " "), file=sys.stderr)
                 return EXIT_BUG
             return write_output(out, text, args.json)
-        except KeyboardInterrupt as exc:  # Ctrl-C / SIGTERM, in a command or while reporting
-            return _interrupted(exc, state)
+        except KeyboardInterrupt as exc:  # Ctrl-C / SIGTERM, at a safe point of a command
+            return _interrupted(exc)

@@ -15,12 +15,13 @@ disk, serves every kind.  Every point gets a status (:mod:`.status`); the reduct
 per block, the first flat index of each class of bad status with its code and measure, so
 that the caller can name the first bad point without evaluating anything again.
 
-Interruption.  A compiled call cannot be interrupted: Python runs a signal's handler
-(Ctrl-C's KeyboardInterrupt, SIGTERM) only when the call returns.  The Python entry points
-below therefore hand the kernels at most :data:`MAX_POINTS` points per call, in a loop, so
-that an interrupt is acted on within one such call (a few milliseconds to a few tens of
-them on two threads), and so that a large grid needs no more scratch memory than a small
-one.  The blocks of every call are kept and merged as the blocks of one call would be, so
+Interruption.  A compiled call cannot be interrupted, and a signal's handler must not
+raise inside one (numba's boxing of the returned arrays runs Python code; see
+:mod:`deltalib.interrupt`).  The Python entry points below therefore hand the kernels at
+most :data:`MAX_POINTS` points per call, in a loop, and run each call inside
+:data:`guard`, which acts on a signal between two calls (a few milliseconds to a few tens
+of them on two threads); a large grid then also needs no more scratch memory than a
+small one.  The blocks of every call are kept and merged as the blocks of one call would be, so
 the results, the first bad point of each class included, do not depend on the split
 (tests/test_memory.py holds them equal).
 
@@ -214,16 +215,19 @@ def spans(total: int, size: int | None = None):
     return [(lo, min(total, lo + size)) for lo in range(0, total, size)]
 
 
+#: A context manager factory around every compiled call of the entry points, or None:
+#: :func:`deltalib.interrupt.compiled`, set by :func:`deltalib.backend.kernels` (this layer
+#: imports nothing of deltalib's), which acts on a recorded Ctrl-C or SIGTERM before and
+#: after the call and holds one that arrives during it.
+guard = None
+
+
 def _call(kernel, *args):
-    """``kernel(*args)``; a KeyboardInterrupt raised by a signal's handler while numba's
-    dispatcher was in C code surfaces as a SystemError caused by it: raise the interrupt."""
-    try:
+    """``kernel(*args)``, inside :data:`guard`."""
+    if guard is None:
         return kernel(*args)
-    except SystemError as exc:
-        cause = exc.__cause__ or exc.__context__
-        if isinstance(cause, KeyboardInterrupt):
-            raise cause from None
-        raise
+    with guard():
+        return kernel(*args)
 
 
 def map_values(kind: int, P, a, b, R, r, p0, p1=0.0):
