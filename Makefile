@@ -4,6 +4,7 @@
 #   make lab    JupyterLab on notebooks/
 #   make bench  benchmarks: speed of the models and the design, the interval methods, the
 #               tolerance estimators, and the book's explorers (when the book is built)
+#   make stress hundreds of random Ctrl-C / SIGTERM to the long commands, beside CPU hogs
 #   make mutate mutation testing (mutmut) of the models, the design and the config; not
 #               part of make test (slow); make mutate MODULES=deltalib/config.py for one
 #   make clean  remove build outputs (make distclean also removes .venv)
@@ -31,7 +32,7 @@ export PATH := $(BIN):$(PATH)
 export PYTHONDONTWRITEBYTECODE := 1
 export PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD := 1
 
-.PHONY: git-filter venv npm vendor book book-ci test unit notebooks browser chromium lab bench mutate clean distclean
+.PHONY: git-filter venv npm vendor book book-ci test unit notebooks browser chromium lab bench stress mutate clean distclean
 
 ## Python environment: re-created only when the requirements or pyproject change.
 venv: $(VENV_STAMP) git-filter
@@ -147,6 +148,14 @@ bench: $(VENV_STAMP)
 	$(BIN)/python benchmarks/atlas.py
 	@if [ -d $(HTML) ]; then $(BIN)/python benchmarks/explorers.py; \
 	else echo "benchmarks/explorers.py skipped: it measures the built book (make book first)"; fi
+
+## Interruption under stress (not part of `make test`, which runs the same test with 28
+## runs): STRESS_RUNS random SIGINT / SIGTERM to design, level2, tolerance --box and atlas,
+## two CPU-hungry processes beside them; every run must end 130 / 143 with the one line.
+STRESS_RUNS ?= 300
+stress: $(VENV_STAMP)
+	DELTALIB_STRESS_RUNS=$(STRESS_RUNS) DELTALIB_STRESS_HOGS=2 \
+	  $(BIN)/python -m pytest -q -s -p no:cacheprovider tests/test_interrupt_stress.py
 
 ## Mutation testing (not part of `make test`): mutmut plants small changes in MODULES and
 ## runs, for each, the tests of MUTATE_TESTS that call the changed function; a change no

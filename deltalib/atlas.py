@@ -318,21 +318,23 @@ def atlas_client(scheduler: str | None = None, workers: int | None = None, *,
         # Dask's statistical profiler samples every thread's stack every 10 ms under the
         # GIL, a cost to the pure-Python parts of the GA; the dashboard works without it.
         with dask.config.set({"distributed.nanny.pre-spawn-environ": pre,
-                              "distributed.worker.profile.enabled": False}):
+                              "distributed.worker.profile.enabled": False}), interrupt.patient():
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                    dashboard_address=dashboard_address, silence_logs=logging.ERROR,
                                    preload=[__name__])
     finally:
         _restore_environ(saved)
     try:
-        client = Client(cluster)
+        with interrupt.patient():
+            client = Client(cluster)
         try:
             yield client, threads
         finally:
-            _quiet_shutdown(client)
-            client.close()
+            with interrupt.patient():
+                _quiet_shutdown(client)
+                client.close()
     finally:
-        with _quiet_logs_here():
+        with _quiet_logs_here(), interrupt.patient():
             cluster.close()
         # a nanny that restarts a dead worker sets the pre-spawn environment in this
         # process again; numba here would then refuse its own thread count

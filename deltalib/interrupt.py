@@ -49,7 +49,7 @@ from contextlib import contextmanager
 from functools import wraps
 
 __all__ = ["Terminated", "EXIT_SIGINT", "EXIT_SIGTERM", "install", "handlers", "check",
-           "pending", "deferred", "deferring", "compiled", "interrupt_in", "exit_status", "quiet"]
+           "pending", "deferred", "deferring", "compiled", "patient", "interrupt_in", "exit_status", "quiet"]
 
 EXIT_SIGINT = 128 + int(signal.SIGINT)
 EXIT_SIGTERM = 128 + int(signal.SIGTERM)
@@ -84,6 +84,7 @@ def _set_handlers() -> None:
 #: A signal not acted on within this many seconds ends the process (:func:`install`).
 GRACE_S = 2.0
 _watching = threading.Event()
+_patient = [0]  # blocks of patient() open: the watchdog waits for them
 
 
 def _watchdog() -> None:
@@ -95,7 +96,7 @@ def _watchdog() -> None:
     since = None
     while _watching.is_set():
         time.sleep(0.05)
-        if pending() is None:
+        if pending() is None or _patient[0]:
             since = None
             continue
         since = time.monotonic() if since is None else since
@@ -120,6 +121,19 @@ def install() -> None:
     if not _watching.is_set():
         _watching.set()
         threading.Thread(target=_watchdog, name="deltalib-interrupt", daemon=True).start()
+
+
+@contextmanager
+def patient():
+    """A block that has no safe point but ends on its own within seconds and must not be
+    cut short (a Dask cluster starting or closing: its worker processes would be left
+    behind): the watchdog of :func:`install` waits for it to end, and a signal recorded
+    meanwhile is acted on at the next safe point after it."""
+    _patient[0] += 1
+    try:
+        yield
+    finally:
+        _patient[0] -= 1
 
 
 def pending() -> int | None:

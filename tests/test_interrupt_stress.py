@@ -1,0 +1,136 @@
+"""Interruption under stress: SIGINT or SIGTERM at random moments, beside a CPU-hungry
+process, to each long command (design, level2, tolerance --box, atlas).
+
+Each run starts the command, waits until its entry point has installed the signal
+handlers (SIGTERM caught in ``/proc/PID/status``: the first lines of deltalib.entry, before
+numpy is imported; a signal before that meets the interpreter's defaults, which no code
+of ours can change), then waits a random time drawn to cover the imports, the kernels'
+first load and the work itself, and sends the signal.  Every run must end with 130
+(SIGINT) or 143 (SIGTERM) and the one line ``interrupted`` on stderr: never a negative
+status (a crash, or death by the signal), never a traceback.  A run that finished before
+its signal is not the command's fault, but it proves nothing: the runs are counted, and
+most must have been interrupted (the workloads run for many times the longest delay).
+
+``DELTALIB_STRESS_RUNS`` sets the number of runs (default 28, about two minutes here);
+``make stress`` runs hundreds with two CPU-hungry processes (``DELTALIB_STRESS_HOGS``).
+"""
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from helpers import start_cli
+
+pytestmark = pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="Linux /proc")
+
+RUNS = int(os.environ.get("DELTALIB_STRESS_RUNS", "28"))
+HOGS = int(os.environ.get("DELTALIB_STRESS_HOGS", "1"))
+SEED = int(os.environ.get("DELTALIB_STRESS_SEED", str(int(time.time()))))
+
+G = ["--a", "39.9863", "--b", "79.9235", "--R", "10.0166", "--r", "9.9834"]
+DESIGN = "[workspace]\ngrid = [20, 20, 12]\n[ga]\npopulation = 12\ngenerations = 2000\n"
+ATLAS = ("[workspace]\ngrid = [10, 10, 6]\n[ga]\npopulation = 8\ngenerations = 5000\n"
+         "[atlas]\nboxes = [[40, 40, 30]]\ntargets = [[0.175, 0.175, 0.2]]\nseeds = [1, 2]\n")
+# (command line, longest delay after the handlers are in place, seconds); the imports
+# take about a second here, the atlas's local cluster a few more
+WORKLOADS = {
+    "design": (lambda d: ["design", "--config", str(d / "design.toml"), "--json"], 3.0),
+    "level2": (lambda d: ["level2", *G, "--box", "40,40,30", "--accuracy", "0.175,0.175,0.2",
+                          "--grid", "300,300,100", "--json"], 3.0),
+    "tolerance": (lambda d: ["tolerance", *G, "--box", "40,40,30", "--tol-length", "0.01",
+                             "--max-boxes", "100000", "--json"], 3.0),
+    "atlas": (lambda d: ["atlas", "--config", str(d / "atlas.toml"), "--out", str(d / "atlas_out"),
+                         "--workers", "1", "--json"], 6.0),
+}
+
+
+def handlers_installed(pid: int) -> bool:
+    """SIGTERM is caught (the entry point's handlers are in), or the process is gone."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("SigCgt:"):
+                return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    except (FileNotFoundError, ProcessLookupError):
+        return True
+    return False
+
+
+@pytest.fixture(scope="module")
+def hogs():
+    """CPU-hungry processes beside the runs (a slow, busy machine)."""
+    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(HOGS)]
+    yield procs
+    for p in procs:
+        p.kill()
+        p.wait()
+
+
+def one_run(name, folder, rng):
+    args, longest = WORKLOADS[name]
+    sig = rng.choice([signal.SIGINT, signal.SIGTERM])
+    delay = rng.uniform(0.0, longest)
+    proc = start_cli(*args(folder))
+    t0 = time.monotonic()
+    while not handlers_installed(proc.pid):
+        assert time.monotonic() - t0 < 60, "the handlers were never installed"
+        time.sleep(0.001)
+    time.sleep(delay)  # the random moment itself, not a wait for a state
+    sent = time.monotonic()
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=300)
+    return {"command": name, "signal": sig.name, "delay": delay, "status": proc.returncode,
+            "stop": time.monotonic() - sent, "stdout": out, "stderr": err,
+            "want": 130 if sig == signal.SIGINT else 143}
+
+
+def verdict(run) -> str:
+    """"interrupted", "finished" (before its signal) or why the run failed."""
+    status, err = run["status"], run["stderr"]
+    if "Traceback" in err or "Exception ignored" in err:
+        return "traceback"
+    if status == 0:
+        json.loads(run["stdout"])  # a complete answer
+        return "finished"
+    if status != run["want"]:
+        return f"status {status}"
+    lines = err.splitlines()
+    extra = [ln for ln in lines[:-1] if not ln.startswith("dask dashboard: ")]
+    if extra and "UserWarning: Port 8787 is already in use." in extra[0]:
+        extra = extra[4:]  # another cluster on this machine has the dashboard's port
+    if not lines or lines[-1] != "interrupted" or extra or run["stdout"]:
+        return "output"
+    return "interrupted"
+
+
+def test_random_signals_always_end_as_interrupted(tmp_path, hogs):
+    (tmp_path / "design.toml").write_text(DESIGN)
+    (tmp_path / "atlas.toml").write_text(ATLAS)
+    rng = random.Random(SEED)
+    names = [list(WORKLOADS)[k % len(WORKLOADS)] for k in range(RUNS)]
+    rng.shuffle(names)
+    runs = []
+    for name in names:
+        run = one_run(name, tmp_path, rng)
+        run["verdict"] = verdict(run)
+        runs.append(run)
+    print(f"\nstress: {len(runs)} runs (seed {SEED}, {HOGS} CPU-hungry process(es) beside)")
+    for name in WORKLOADS:
+        mine = [r for r in runs if r["command"] == name]
+        counts = {v: sum(r["verdict"] == v for r in mine) for v in ("interrupted", "finished")}
+        stops = sorted(r["stop"] for r in mine if r["verdict"] == "interrupted")
+        print(f"  {name:<10} {len(mine):>4} runs: {counts['interrupted']:>4} interrupted, "
+              f"{counts['finished']} finished first, {len(mine) - sum(counts.values())} failed; "
+              f"stop after the signal: median {stops[len(stops) // 2] if stops else 0:.2f} s, "
+              f"longest {stops[-1] if stops else 0:.2f} s")
+    failed = [r for r in runs if r["verdict"] not in ("interrupted", "finished")]
+    for r in failed:
+        print(f"  FAILED {r['command']} {r['signal']} after {r['delay']:.2f} s: {r['verdict']}\n{r['stderr'][-2000:]}")
+    assert not failed, [(r["command"], r["signal"], round(r["delay"], 2), r["verdict"]) for r in failed]
+    interrupted = sum(r["verdict"] == "interrupted" for r in runs)
+    assert interrupted >= 0.9 * len(runs), f"only {interrupted} of {len(runs)} runs were interrupted"
