@@ -171,24 +171,28 @@ def test_interrupted_run_resumes_to_the_same_atlas(tmp_path, slow_reference):
     assert all(_same(rec, slow_reference[n]) for rec, n in zip(res["cells"], names))
 
 
+def _executing(dask_worker):
+    """In a worker: the keys of the tasks it is executing now."""
+    return sorted(ts.key for ts in dask_worker.state.executing)
+
+
 def test_killed_worker_still_yields_the_complete_atlas(tmp_path, slow_reference):
     atlas = load_atlas(write(tmp_path, SLOW))
     killed = {}
 
     def kill_one(futures):
-        # wait until a worker is inside a cell, then SIGKILL its process
+        # wait until a worker runs a cell (its own state says so), then SIGKILL its process
         client = futures[0].client
-        deadline = time.time() + 60
+        deadline = time.time() + 120
         while True:
-            busy = {w: ts for w, ts in client.processing().items() if ts}
-            if busy or time.time() > deadline:
+            running = {w: keys for w, keys in client.run(_executing).items() if keys}
+            if running or time.time() > deadline:
                 break
             time.sleep(0.05)
-        assert busy, "no cell started"
+        assert running, "no cell started"
         pids = client.run(os.getpid)
-        addr = sorted(busy)[0]
-        time.sleep(0.5)  # well inside the cell, which takes seconds
-        killed["pid"], killed["tasks"] = pids[addr], set(busy[addr])
+        addr = sorted(running)[0]
+        killed["pid"], killed["tasks"] = pids[addr], set(running[addr])
         os.kill(pids[addr], signal.SIGKILL)
 
     keys = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")

@@ -32,11 +32,13 @@ def run(*args, timeout=60):
 def test_level2_on_a_billion_points_is_refused_at_once():
     """25 GB against a limit of 16 GB (set, so that the answer does not depend on the
     machine's memory; the default limit is tested below)."""
+    level2 = ["level2", *GEOM, "--box", "20,20,10", "--center", "0,0,60", "--accuracy", "0.1,0.1,0.1"]
     start = time.perf_counter()
-    p = run_cli("level2", *GEOM, "--box", "20,20,10", "--center", "0,0,60", "--accuracy",
-                "0.1,0.1,0.1", "--grid", "1000,1000,1000", timeout=60,
-                env=cli_env(DELTALIB_MAX_MEMORY_GB="16"))
+    p = run_cli(*level2, "--grid", "1000,1000,1000", timeout=60, env=cli_env(DELTALIB_MAX_MEMORY_GB="16"))
     elapsed = time.perf_counter() - start
+    start = time.perf_counter()  # a whole level2 over 8 points, on the same machine now
+    assert run_cli(*level2, "--grid", "2,2,2", timeout=120).returncode == 0
+    minimal = time.perf_counter() - start
     assert p.returncode == 2, p.stderr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and p.stdout == ""
@@ -44,7 +46,8 @@ def test_level2_on_a_billion_points_is_refused_at_once():
     assert "1000 x 1000 x 1000 grid" in lines[0]
     assert f"needs about {budget.gb(1e9 * per + fixed)}" in lines[0]
     assert "above the limit of 16 GB (DELTALIB_MAX_MEMORY_GB)" in lines[0] and "--max-memory-gb" in lines[0]
-    assert elapsed < 20  # the interpreter's start included; no allocation was attempted
+    # no allocation was attempted: the refusal takes less than a whole small run
+    assert elapsed < 1.5 * minimal, (elapsed, minimal)
 
 
 def test_the_limit_option_moves_the_refusal():
@@ -61,14 +64,21 @@ def test_the_limit_option_moves_the_refusal():
     assert "--max-memory-gb = -3.0 must be a positive" in bad.stderr
 
 
+def _never(what):
+    """A stand-in for a step that must not run (work refused before it starts)."""
+    def called(*args, **kwargs):
+        raise AssertionError(f"{what} started")
+    return called
+
+
 def test_the_design_is_refused_before_level1_starts(monkeypatch):
     monkeypatch.setenv(budget.ENV, "16")  # the same answer on any machine
     calls = []
     cfg = DesignConfig(grid=(1000, 1000, 1000), population=4, generations=1)
-    start = time.perf_counter()
+    monkeypatch.setattr("deltalib.level1.NSGA2", _never("the GA"))
     with pytest.raises(budget.MemoryLimitError, match=r"the design over a 1000 x 1000 x 1000 grid .* needs about"):
         dz.design(cfg, progress=lambda *a: calls.append(a))
-    assert calls == [] and time.perf_counter() - start < 5
+    assert calls == []
 
 
 def test_the_config_key_and_the_option(tmp_path):
@@ -141,11 +151,13 @@ def test_maps_and_intervals_are_sized(monkeypatch):
     with pytest.raises(budget.MemoryLimitError,
                        match="the branch and bound over 1,000,000,000 boxes .*; use fewer sub-boxes, or"):
         certify_accuracy(G, (40, 40, 30), eps_rad=1e-3, max_boxes=10**9)
-    start = time.perf_counter()  # the tolerance's bound over a box: refused before it starts
-    with pytest.raises(budget.MemoryLimitError, match="the certified bound's branch and bound over "
-                                                      "1,000,000,000,000 boxes"):
-        certified(G, tolerance_vector(0.01), box=(10, 10, 10), max_boxes=10**12)
-    assert time.perf_counter() - start < 1
+    # the tolerance's bound over a box: refused before it starts (no worst case, no sub-box)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr("deltalib.tolerance.worst_case", _never("the worst case"))
+        mp.setattr("deltalib.tolerance._sub_box_bound", _never("the branch and bound"))
+        with pytest.raises(budget.MemoryLimitError, match="the certified bound's branch and bound over "
+                                                          "1,000,000,000,000 boxes"):
+            certified(G, tolerance_vector(0.01), box=(10, 10, 10), max_boxes=10**12)
 
 
 @pytest.mark.parametrize("backend", ["numba", "numpy"])
@@ -407,11 +419,11 @@ def test_a_huge_population_is_refused_before_level1_starts(monkeypatch):
     # quadratic: twice the population, about four times the memory
     assert dz.ga_memory(cfg.replace(population=200_000)) / dz.ga_memory(cfg) == pytest.approx(4, rel=0.01)
     need = budget.gb(dz.design_memory(cfg))
+    monkeypatch.setattr("deltalib.level1.NSGA2", _never("the GA"))
+    monkeypatch.setattr("deltalib.level1.DeltaDesignProblem", _never("Level 1's problem"))
     for run_it, what in ((dz.design, "the design"), (dz.level1, "Level 1")):
-        start = time.perf_counter()
-        with pytest.raises(budget.MemoryLimitError) as err:
+        with pytest.raises(budget.MemoryLimitError) as err:  # before Level 1 is set up
             run_it(cfg)
-        assert time.perf_counter() - start < 2
         assert str(err.value).startswith(f"{what} over a 10 x 10 x 8 grid (800 points) with a "
                                          f"population of 100,000 needs about {need}")
         assert "; use a smaller population, or" in str(err.value)
