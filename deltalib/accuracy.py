@@ -183,10 +183,12 @@ def geometric_error(geometry: Geometry, points, eps_rad, *, invalid: str = "rais
 
     Notes
     -----
-    Algorithm 1 takes the maximum over the eight corners only; that this is the maximum
-    over the whole input box is Briot & Bonev's result under the condition that the input
-    box contains no type I configuration (:func:`deltalib.usable.input_box_type1` checks
-    it).  :func:`box_maximum` tests the result at a point.
+    Algorithm 1 takes the maximum over the eight corners only.  That this is the maximum
+    over the whole input box is quoted from Briot & Bonev under the condition that the
+    input box contains no type I configuration (:func:`deltalib.usable.input_box_type1`
+    checks it); the gradient argument shows only that no interior point of the box is a
+    maximum where J is regular, not that no point of a face or an edge is, so the corner
+    property is an empirical finding: :func:`box_maximum` tests it at a point.
     The corner poses keep P_0's assembly mode (of the two sphere intersections, the one
     nearer to P_0), not the larger-z rule of :func:`~deltalib.kinematics.fk`; the two differ
     where the plane of the sphere centres is near vertical.

@@ -56,7 +56,7 @@ __all__ = ["ATLAS_KEYS", "Atlas", "Cell", "AtlasStore", "AtlasResult", "split_at
 ATLAS_KEYS = ("boxes", "targets", "seeds")
 #: File name of the combined table in the output folder.
 TABLE_NAME = "atlas.csv"
-_FORMAT = 1  # layout of a cell file
+_FORMAT = 2  # layout of a cell file (2: the selected member's singularity measures)
 
 
 # --- the [atlas] section --------------------------------------------------------------
@@ -172,10 +172,15 @@ def _worker_name() -> str:
         return f"local pid {os.getpid()}"
 
 
+def _finite(x) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
 def run_cell(config_dict: dict, numba_threads: int | None = None) -> dict:
     """Run the cascade of one cell (``config_dict``: :meth:`DesignConfig.as_dict`) and
-    return its record: ``selected`` (a, b, R, r, eps_d_deg, axis and the objectives by
-    name; None when the requirement has no feasible design, and then ``error`` says why),
+    return its record: ``selected`` (a, b, R, r, eps_d_deg, axis, the smallest type I and
+    type II measures over the grid of W_P ``min_type1``, ``min_type2``, and the objectives
+    by name; None when the requirement has no feasible design, and then ``error`` says why),
     ``pareto_size``, ``seconds`` (wall time of the cascade), ``worker`` (the Dask worker's
     address), ``pid``.  ``numba_threads``: numba's thread count in this process, set so
     that the workers of one machine do not oversubscribe its cores (None: unchanged)."""
@@ -191,6 +196,7 @@ def run_cell(config_dict: dict, numba_threads: int | None = None) -> dict:
     else:
         m = res.selected
         selected = {**m.geometry.as_dict(), "eps_d_deg": m.eps_d_deg, "axis": m.level2.axis,
+                    "min_type1": _finite(m.min_type1), "min_type2": _finite(m.min_type2),
                     **{k: float(v) for k, v in m.objectives.items()}}
         size, error = len(res.members), None
     return {"selected": selected, "pareto_size": size, "error": error,
@@ -397,11 +403,27 @@ class AtlasResult:
     scheduler: str
     table: Path
 
+    @property
+    def infeasible(self) -> list:
+        """The requirements (box, targets) for which no seed found a selectable design, in
+        the atlas's order."""
+        found: dict = {}
+        for c in self.cells:
+            key = (tuple(c["box"]), tuple(c["targets"]))
+            found[key] = found.get(key, False) or c["selected"] is not None
+        return [key for key, ok in found.items() if not ok]
+
+    @property
+    def n_infeasible(self) -> int:
+        """How many requirements (box, targets) have no design in any seed."""
+        return len(self.infeasible)
+
     def as_dict(self) -> dict:
-        """The JSON layout of ``deltalib atlas --json``."""
+        """The JSON layout of ``deltalib atlas --json``: the cells, ``computed``,
+        ``reused``, ``scheduler`` and ``n_infeasible``."""
         keys = ("box", "targets", "seed", "selected", "pareto_size", "seconds", "worker", "error")
         return {"cells": [{k: c[k] for k in keys} for c in self.cells], "computed": self.computed,
-                "reused": self.reused, "scheduler": self.scheduler}
+                "reused": self.reused, "scheduler": self.scheduler, "n_infeasible": self.n_infeasible}
 
 
 #: Longest wait for a cell between two checks for Ctrl-C / SIGTERM, seconds.

@@ -608,7 +608,8 @@ def certify_accuracy(geometry: Geometry, size, center=None, *, eps_rad: float,
             if status == "boundary":
                 raise UnreachableError(
                     f"W_P touches the boundary of the workspace of {geometry} near "
-                    f"{mid.tolist()}: no bound can be proved there (leg stretched or folded)")
+                    f"{mid.tolist()}: no bound can be proved there (a type I singularity: a leg "
+                    "stretched or folded, or a distal link along its motor axis)")
             raise SingularityError(
                 f"no finite enclosure of J near {mid.tolist()} for {geometry}: "
                 "a type II singularity in or next to W_P")

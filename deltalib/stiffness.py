@@ -20,9 +20,10 @@ Units: with lengths in L and angles in radians, K has units k / L^2 (k per rad^2
 rad^2 per L^2), so kappa_s scales with L^2: the same robot in mm has a stiffness index 100
 times the one in cm.  eta_s is scale-free.  With k in N m/rad and lengths in L = lambda m,
 K in N/mm is k (J J^T)^-1 / (1000 lambda^2) (10 k (J J^T)^-1 for cm); kappa_s is then a
-compliance, the largest deflection per unit force.  At a type I pose (a leg stretched)
-the stiffness along that distal link grows without bound and kappa_s = sigma_max(J)^2 / k
-stays finite; at a type II pose K is singular and kappa_s grows without bound.  The model
+compliance, the largest deflection per unit force.  At a type I pose (a leg stretched or
+folded, or a distal link parallel to its motor axis) the stiffness along that distal link
+grows without bound and kappa_s = sigma_max(J)^2 / k stays finite; at a type II pose K is
+singular and kappa_s grows without bound.  The model
 is static (a constant load against the actuators' springs).
 
 The arithmetic runs with k = 1 in the scaled units of :mod:`deltalib.geometry`; the results

@@ -13,7 +13,11 @@ module owns that test, built from the public models:
   only through a type II (parallel) singularity, where the three distal links are
   parallel to one plane;
 * margins: the normalised measures of :func:`deltalib.kinematics.singularity_measures`,
-  ``type1 >= min_type1`` and ``type2 >= min_type2`` (both in [0, 1]);
+  ``type1 >= min_type1`` and ``type2 >= min_type2`` (both in [0, 1]).  type1 = 0 where a
+  leg is stretched or folded (sin(theta_2i - theta_1i) = 0) or its distal link is parallel
+  to the motor axis (sin theta_3i = 0), both on the boundary of W; what a type II margin
+  bounds is :func:`compliance_amplification`, at most
+  :func:`largest_type2_amplification` of it;
 * joint limits (optional): ``theta1_range_deg = (lo, hi)``, the motor's travel, and
   ``passive_cone_deg``, the ball joints' cone (defined at :func:`passive_angles`);
 * connected to home: on a grid, the usable points are the connected component (6-
@@ -55,11 +59,45 @@ __all__ = [
     "RayProfile",
     "ray_profile",
     "input_box_type1",
+    "compliance_amplification",
+    "largest_type2_amplification",
     "COARSE_GRID",
 ]
 
 #: Grid of W_P on which Level 1 evaluates the margins (x, y, z points).
 COARSE_GRID = (11, 11, 9)
+
+
+def compliance_amplification(geometry: Geometry, points) -> np.ndarray:
+    """1 / sigma_min(Jp)^2 at ``points`` (..., 3): how much the parallel part of the
+    Jacobian can amplify the compliance.  The compliance is K^-1 = J J^T / k with
+    J = Jp^-1 J_theta (:mod:`deltalib.stiffness`), so its largest eigenvalue, kappa_s, is
+    at most sigma_max(Jp^-1)^2 max_i J_theta,ii^2 / k = (1 / sigma_min(Jp)^2)
+    max_i J_theta,ii^2 / k, and the first factor, 1 for orthonormal distal links, is the
+    type II amplification (Jp's rows are the unit distal vectors)."""
+    n, _ = jacobian_factors(geometry, points)
+    smallest = np.linalg.svd(n, compute_uv=False)[..., -1]
+    with np.errstate(divide="ignore"):
+        return 1.0 / smallest**2
+
+
+def largest_type2_amplification(min_type2: float) -> float:
+    """The largest :func:`compliance_amplification` over all poses with
+    |det Jp| >= ``min_type2`` (0 < min_type2 <= 1).
+
+    Jp has unit rows, so sigma_1^2 + sigma_2^2 + sigma_3^2 = ||Jp||_F^2 = 3 and
+    sigma_1 sigma_2 <= (3 - sigma_3^2) / 2; with sigma_1 sigma_2 sigma_3 = |det Jp| this
+    gives sigma_3 (3 - sigma_3^2) >= 2 |det Jp|, so sigma_min is at least the root in
+    (0, 1] of s (3 - s^2) = 2 min_type2, reached when sigma_1 = sigma_2: by three unit
+    vectors 120 degrees apart about the vertical, tilted until |det Jp| = min_type2.  At
+    min_type2 = 0.3 the answer is 24.3 (the simpler sigma_min >= 2 |det Jp| / 3 gives
+    9 / (4 min_type2^2) = 25), not 1 / min_type2^2 = 11."""
+    d = float(min_type2)
+    if not 0.0 < d <= 1.0:
+        raise InputError(f"min_type2 must be in (0, 1], got {min_type2!r}")
+    # s^3 - 3 s + 2 d = 0 with s = 2 cos(phi) is cos(3 phi) = -d; its root in (0, 1]
+    s = 2.0 * math.cos((math.acos(-d) + 4.0 * math.pi) / 3.0)
+    return 1.0 / s**2
 
 
 class Limits(NamedTuple):
@@ -397,8 +435,10 @@ def _fk_near(geometry: Geometry, theta, P0):
 def input_box_type1(geometry: Geometry, point, eps_rad: float, *, n: int = 11):
     """Does the input box theta_0 +/- eps about P_0 contain a type I configuration?
 
-    The condition under which the largest error over the box is reached at a vertex
-    (Briot and Bonev 2008): no type I configuration inside the input box.  Tested on an
+    The condition under which the largest error over the box is said to be reached at a
+    vertex (Briot and Bonev 2008): no type I configuration inside the input box (chapter 3
+    checks the corner property against the whole box, :func:`deltalib.accuracy.box_maximum`:
+    an empirical finding there, not a proof).  Tested on an
     n x n x n grid of the box (vertices included), in the assembly mode of P_0: a leg's
     J_theta,ii changing sign, or a box point that cannot assemble, means the box contains
     one.  Returns ``(contains, smallest type I measure over the grid)``.

@@ -117,6 +117,27 @@ def test_four_cells_match_design_then_reuse(tmp_path):
     assert json.loads(f.read_text())["version"] == __version__
 
 
+def test_n_infeasible_counts_the_requirements_without_a_design_in_any_seed():
+    """A requirement is infeasible when no seed found a design (chapter 9 reads the count
+    from here); one seed with a design makes it feasible."""
+    from deltalib.atlas import AtlasResult, run_cell
+    huge = config_from_dict({"workspace": {"grid": [6, 6, 4], "box": [400, 400, 300]},
+                             "ga": {"population": 8, "generations": 3}})
+    rec = run_cell(huge.as_dict())  # no robot within the side constraints reaches that box
+    assert rec["selected"] is None and "Level 1 found no feasible design" in rec["error"]
+    t = [0.175, 0.175, 0.2]
+    sel = {"a": 1.0, "eps_d_deg": 0.1}
+    cells = [{"box": [40, 40, 30], "targets": t, "seed": 1, "selected": None},
+             {"box": [40, 40, 30], "targets": t, "seed": 2, "selected": sel},
+             {"box": [400, 400, 300], "targets": t, "seed": 1, "selected": None},
+             {"box": [400, 400, 300], "targets": t, "seed": 2, "selected": None}]
+    for c in cells:
+        c.update(pareto_size=0, seconds=0.0, worker="w", error=None)
+    res = AtlasResult(cells, 4, 0, "", None)
+    assert res.infeasible == [((400, 400, 300), tuple(t))] and res.n_infeasible == 1
+    assert res.as_dict()["n_infeasible"] == 1
+
+
 def test_changed_config_is_not_reused(tmp_path):
     """A cell file of another config (a different GA mutation rate) is not reused."""
     from deltalib.atlas import AtlasStore
