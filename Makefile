@@ -149,7 +149,7 @@ bench: $(VENV_STAMP)
 	@if [ -d $(HTML) ]; then $(BIN)/python benchmarks/explorers.py; \
 	else echo "benchmarks/explorers.py skipped: it measures the built book (make book first)"; fi
 
-## Interruption under stress (not part of `make test`, which runs the same test with 28
+## Interruption under stress (not part of `make test`, which runs the same test with 24
 ## runs): STRESS_RUNS random SIGINT / SIGTERM to design, level2, tolerance --box and atlas,
 ## two CPU-hungry processes beside them; every run must end 130 / 143 with the one line.
 STRESS_RUNS ?= 300

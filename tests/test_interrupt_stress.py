@@ -4,15 +4,19 @@ process, to each long command (design, level2, tolerance --box, atlas).
 Each run starts the command, waits until its entry point has installed the signal
 handlers (SIGTERM caught in ``/proc/PID/status``: the first lines of deltalib.entry, before
 numpy is imported; a signal before that meets the interpreter's defaults, which no code
-of ours can change), then waits a random time drawn to cover the imports, the kernels'
-first load and the work itself, and sends the signal.  Every run must end with 130
+of ours can change), then waits a random time and sends the signal.  The delays are
+drawn up to a multiple of a whole minimal run measured first on the same machine (a
+level2 over 8 points: the imports, the kernels' first load, a few compiled calls, the
+exit), so that on a quiet machine and a busy one alike they cover the imports, the
+kernels' load and the work itself.  Every run must end with 130
 (SIGINT) or 143 (SIGTERM) and the one line ``interrupted`` on stderr: never a negative
 status (a crash, or death by the signal), never a traceback.  A run that finished before
 its signal is not the command's fault, but it proves nothing: the runs are counted, and
 most must have been interrupted (the workloads run for many times the longest delay).
 
-``DELTALIB_STRESS_RUNS`` sets the number of runs (default 28, about two minutes here);
-``make stress`` runs hundreds with two CPU-hungry processes (``DELTALIB_STRESS_HOGS``).
+``DELTALIB_STRESS_RUNS`` sets the number of runs (default 24, about two minutes on a quiet
+machine here); ``make stress`` runs hundreds with two CPU-hungry processes
+(``DELTALIB_STRESS_HOGS``).
 """
 
 import json
@@ -25,11 +29,11 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import start_cli
+from helpers import run_cli, start_cli
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="Linux /proc")
 
-RUNS = int(os.environ.get("DELTALIB_STRESS_RUNS", "28"))
+RUNS = int(os.environ.get("DELTALIB_STRESS_RUNS", "24"))
 HOGS = int(os.environ.get("DELTALIB_STRESS_HOGS", "1"))
 SEED = int(os.environ.get("DELTALIB_STRESS_SEED", str(int(time.time()))))
 
@@ -37,17 +41,18 @@ G = ["--a", "39.9863", "--b", "79.9235", "--R", "10.0166", "--r", "9.9834"]
 DESIGN = "[workspace]\ngrid = [20, 20, 12]\n[ga]\npopulation = 12\ngenerations = 2000\n"
 ATLAS = ("[workspace]\ngrid = [10, 10, 6]\n[ga]\npopulation = 8\ngenerations = 5000\n"
          "[atlas]\nboxes = [[40, 40, 30]]\ntargets = [[0.175, 0.175, 0.2]]\nseeds = [1, 2]\n")
-# (command line, longest delay after the handlers are in place, seconds); the imports
-# take about a second here, the atlas's local cluster a few more
+# (command line, longest delay after the handlers are in place, in minimal runs); the
+# atlas's local cluster takes a few more seconds to start
 WORKLOADS = {
-    "design": (lambda d: ["design", "--config", str(d / "design.toml"), "--json"], 3.0),
+    "design": (lambda d: ["design", "--config", str(d / "design.toml"), "--json"], 1.5),
     "level2": (lambda d: ["level2", *G, "--box", "40,40,30", "--accuracy", "0.175,0.175,0.2",
-                          "--grid", "300,300,100", "--json"], 3.0),
+                          "--grid", "300,300,100", "--json"], 1.5),
     "tolerance": (lambda d: ["tolerance", *G, "--box", "40,40,30", "--tol-length", "0.01",
-                             "--max-boxes", "100000", "--json"], 3.0),
+                             "--max-boxes", "100000", "--json"], 1.5),
     "atlas": (lambda d: ["atlas", "--config", str(d / "atlas.toml"), "--out", str(d / "atlas_out"),
-                         "--workers", "1", "--json"], 6.0),
+                         "--workers", "1", "--json"], 3.0),
 }
+MINIMAL = ["level2", *G, "--box", "40,40,30", "--accuracy", "0.175,0.175,0.2", "--grid", "2,2,2"]
 
 
 def handlers_installed(pid: int) -> bool:
@@ -71,10 +76,10 @@ def hogs():
         p.wait()
 
 
-def one_run(name, folder, rng):
+def one_run(name, folder, rng, minimal_s):
     args, longest = WORKLOADS[name]
     sig = rng.choice([signal.SIGINT, signal.SIGTERM])
-    delay = rng.uniform(0.0, longest)
+    delay = rng.uniform(0.0, longest * minimal_s)
     proc = start_cli(*args(folder))
     t0 = time.monotonic()
     while not handlers_installed(proc.pid):
@@ -111,15 +116,20 @@ def verdict(run) -> str:
 def test_random_signals_always_end_as_interrupted(tmp_path, hogs):
     (tmp_path / "design.toml").write_text(DESIGN)
     (tmp_path / "atlas.toml").write_text(ATLAS)
+    t0 = time.monotonic()
+    assert run_cli(*MINIMAL, timeout=300).returncode == 0
+    minimal_s = time.monotonic() - t0
     rng = random.Random(SEED)
     names = [list(WORKLOADS)[k % len(WORKLOADS)] for k in range(RUNS)]
     rng.shuffle(names)
     runs = []
     for name in names:
-        run = one_run(name, tmp_path, rng)
+        run = one_run(name, tmp_path, rng, minimal_s)
         run["verdict"] = verdict(run)
         runs.append(run)
-    print(f"\nstress: {len(runs)} runs (seed {SEED}, {HOGS} CPU-hungry process(es) beside)")
+    print(f"\nstress: {len(runs)} runs (seed {SEED}, {HOGS} CPU-hungry process(es) beside; a "
+          f"whole minimal run took {minimal_s:.2f} s; delays up to {WORKLOADS['design'][1]:g} "
+          f"and, for the atlas, {WORKLOADS['atlas'][1]:g} times that)")
     for name in WORKLOADS:
         mine = [r for r in runs if r["command"] == name]
         counts = {v: sum(r["verdict"] == v for r in mine) for v in ("interrupted", "finished")}
