@@ -125,13 +125,18 @@ browser: $(VENV_STAMP) chromium
 	$(BIN)/python -m pytest tests/browser -q
 
 ## Everything, from scratch: unit tests, notebooks, the book, the browser test.
+## It ends with the time of each stage (also when a stage fails: the stages run so far).
 test: $(VENV_STAMP) git-filter $(VENDOR_STAMP) chromium
-	@start=$$(date +%s); \
-	$(MAKE) --no-print-directory unit; \
-	$(MAKE) --no-print-directory notebooks; \
-	$(MAKE) --no-print-directory book-ci; \
-	$(MAKE) --no-print-directory browser; \
-	echo "make test finished in $$(( $$(date +%s) - start )) s"
+	@start=$$(date +%s); times=""; status=0; \
+	for stage in unit notebooks book-ci browser; do \
+	  t0=$$(date +%s); \
+	  $(MAKE) --no-print-directory $$stage || status=$$?; \
+	  times="$$times $$stage $$(( $$(date +%s) - t0 )) s,"; \
+	  [ $$status -eq 0 ] || break; \
+	done; \
+	echo "stage times:$${times%,}"; \
+	echo "make test $$([ $$status -eq 0 ] && echo finished || echo FAILED) in $$(( $$(date +%s) - start )) s"; \
+	exit $$status
 
 ## JupyterLab with widget state saved in the notebooks, so that a reopened chapter shows its
 ## explorers again without a kernel.

@@ -3,11 +3,14 @@ the path of the modules it collects there).
 
 * :func:`run_cli` / :func:`start_cli`: the command line of this tree (``python -m
   deltalib`` with the tree first on ``PYTHONPATH``), run to its end or started;
+* :func:`run_cli_batch`: many command lines run one after the other by
+  :func:`deltalib.cli.main` in one fresh interpreter (its imports paid once);
 * :func:`boundary_point`: a point on the boundary of W to the last bit.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -29,6 +32,35 @@ def run_cli(*args, timeout: float = 120, env: dict | None = None, **kw) -> subpr
     """Run ``deltalib ARGS`` to its end; stdout and stderr captured as text."""
     return subprocess.run([*DELTALIB, *args], capture_output=True, text=True, timeout=timeout,
                           env=cli_env() if env is None else env, **kw)
+
+
+_BATCH = r"""
+import contextlib, io, json, sys, warnings
+from deltalib.cli import main
+results = {}
+for name, argv in json.load(sys.stdin).items():
+    warnings.simplefilter("default")  # each case shows its warnings, as a fresh process would
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            status = main(argv)
+        except SystemExit as exc:
+            status = exc.code if isinstance(exc.code, int) else 1
+    results[name] = [status, out.getvalue(), err.getvalue()]
+json.dump(results, sys.stdout)
+"""
+
+
+def run_cli_batch(cases: dict, timeout: float = 600) -> dict:
+    """Run each command line of ``cases`` (name -> argv list) through
+    :func:`deltalib.cli.main`, one after the other in one fresh interpreter of this tree,
+    stdout and stderr captured per case: name -> ``CompletedProcess`` (returncode, stdout,
+    stderr).  The interpreter itself must write nothing else on stderr."""
+    p = subprocess.run([sys.executable, "-c", _BATCH], input=json.dumps(cases), capture_output=True,
+                       text=True, timeout=timeout, env=cli_env())
+    assert p.returncode == 0 and p.stderr == "", p.stderr[-3000:]
+    return {name: subprocess.CompletedProcess(cases[name], status, out, err)
+            for name, (status, out, err) in json.loads(p.stdout).items()}
 
 
 def start_cli(*args, env: dict | None = None) -> subprocess.Popen:

@@ -10,7 +10,7 @@ import sys
 import time
 
 import pytest
-from helpers import run_cli
+from helpers import run_cli, run_cli_batch
 
 from deltalib import __version__
 from deltalib.atlas import TABLE_NAME, atlas_client, atlas_from_dict, load_atlas, run_atlas
@@ -27,13 +27,14 @@ boxes = [[40, 40, 30], [30, 30, 20]]
 targets = [[0.175, 0.175, 0.2]]
 seeds = [1, 2]
 """
-# cells of a few seconds each, so that a signal or a kill lands while cells are running
+# cells of a second or more each: a signal sent when the first cell file appears, or a
+# kill sent when a worker reports a cell running, lands while the other cells run
 SLOW = """
 [workspace]
 grid = [10, 10, 6]
 [ga]
 population = 8
-generations = 700
+generations = 250
 [atlas]
 boxes = [[40, 40, 30], [30, 30, 20]]
 targets = [[0.175, 0.175, 0.2]]
@@ -76,14 +77,16 @@ def test_four_cells_match_design_then_reuse(tmp_path):
     assert [(c["box"], c["targets"], c["seed"]) for c in first["cells"]] == \
         [(list(c.box), list(c.targets), c.seed) for c in cells]
     assert all(c["worker"].startswith("tcp://") for c in first["cells"])
-    # the same cells one by one with `deltalib design`
+    # the same cells one by one with `deltalib design` (one interpreter for the four)
+    designs = run_cli_batch({cell.name: ["design", "--config", str(write(tmp_path, cell_toml(cell),
+                                                                          f"{cell.name}.toml")), "--json"]
+                             for cell in cells})
     for rec, cell in zip(first["cells"], cells):
-        toml = write(tmp_path, cell_toml(cell), f"{cell.name}.toml")
-        d = run("design", "--config", str(toml), "--json")
+        d = designs[cell.name]
         assert d.returncode == 0, d.stderr
         sel = json.loads(d.stdout)["selected"]
         got = rec["selected"]
-        for k in ("a", "b", "R", "r", "eps_d_deg", "kappa_W", "eta_W"):
+        for k in ("a", "b", "R", "r", "eps_d_deg", "kappa_W", "eta_W", "min_type1", "min_type2"):
             assert got[k] == pytest.approx(sel[k], rel=1e-12, abs=0), (cell.name, k)
         assert got["axis"] == sel["level2"]["axis"]
         assert rec["pareto_size"] == len(json.loads(d.stdout)["pareto"])

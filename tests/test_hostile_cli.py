@@ -20,7 +20,7 @@ import sys
 from concurrent.futures import ThreadPoolExecutor
 
 import pytest
-from helpers import run_cli
+from helpers import run_cli, run_cli_batch
 
 from deltalib import cli
 
@@ -207,16 +207,21 @@ def files(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def hostile_runs(files):
-    """Every case of the table, run three at a time (each is a fresh interpreter)."""
+    """Every case of the table, by the command line's main() in one fresh interpreter
+    (run_cli_batch: a case is a parse and a refusal, the interpreter's start would be
+    most of its time), and the first case also as a process of its own."""
     todo = {}
     for case in HOSTILE:
         name, args, _ = _unpack(case)
         if name == "config without permission" and AS_ROOT:
             continue
-        todo[name] = args(files) if callable(args) else args
-    with ThreadPoolExecutor(max_workers=3) as pool:
-        futures = {name: pool.submit(_run, args) for name, args in todo.items()}
-        return {name: fut.result() for name, fut in futures.items()}
+        todo[name] = [str(a) for a in (args(files) if callable(args) else args)]
+    runs = run_cli_batch(todo)
+    first = next(iter(todo))
+    alone = _run(todo[first])
+    assert (alone.returncode, alone.stdout, alone.stderr) == \
+        (runs[first].returncode, runs[first].stdout, runs[first].stderr)
+    return runs
 
 
 def test_the_table_covers_every_class():

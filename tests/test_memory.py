@@ -162,14 +162,17 @@ def test_maps_and_intervals_are_sized(monkeypatch):
 
 @pytest.mark.parametrize("backend", ["numba", "numpy"])
 def test_level2_estimate_bounds_its_peak(backend):
-    """The estimate is an upper bound of what Level 2 allocates (measured by tracemalloc)."""
-    grid = (60, 60, 40)
+    """The estimate is an upper bound of what Level 2 allocates (measured by tracemalloc),
+    over a grid of a little more than one chunk of the numpy path (65,536 points), with
+    Brent's method to 1e-7 rad (what is allocated does not depend on the iterations)."""
+    grid = (68, 41, 24)
+    assert np.prod(grid) > dz.MEMBER_CHUNK
     per, fixed = dz._level2_bytes("geometric", backend)
     estimate = np.prod(grid) * per + fixed
     dz.level2(G, (0.175, 0.175, 0.2), box=(40, 40, 30), grid=(4, 4, 3), backend=backend)  # compile
     tracemalloc.start()
     try:
-        dz.level2(G, (0.175, 0.175, 0.2), box=(40, 40, 30), grid=grid, backend=backend)
+        dz.level2(G, (0.175, 0.175, 0.2), box=(40, 40, 30), grid=grid, backend=backend, xtol_rad=1e-7)
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
@@ -430,11 +433,12 @@ def test_a_huge_population_is_refused_before_level1_starts(monkeypatch):
 
 
 def test_the_population_estimate_bounds_its_peak(tmp_path):
-    """Level 1 with 3,000 individuals on a small grid: NSGA-II's peak (tracemalloc) is
-    within the estimate, and more than half of it (the estimate follows the square)."""
+    """Level 1 with 2,000 individuals on a small grid: NSGA-II's peak (tracemalloc) is
+    within the estimate, and more than half of it (the estimate follows the square, which
+    is most of it already: 80 MB of pairs beside 8 MB of individuals)."""
     small = DesignConfig(grid=(4, 4, 3), population=8, generations=1)
     dz.level1(small)  # compile, import
-    cfg = small.replace(population=3000, generations=2)
+    cfg = small.replace(population=2000, generations=2)
     tracemalloc.start()
     try:
         dz.level1(cfg)
