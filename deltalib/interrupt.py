@@ -49,7 +49,8 @@ from contextlib import contextmanager
 from functools import wraps
 
 __all__ = ["Terminated", "EXIT_SIGINT", "EXIT_SIGTERM", "install", "handlers", "check",
-           "pending", "deferred", "deferring", "compiled", "patient", "interrupt_in", "exit_status", "quiet"]
+           "pending", "deferred", "deferring", "compiled", "patient", "interrupt_in",
+           "exit_status", "quiet"]
 
 EXIT_SIGINT = 128 + int(signal.SIGINT)
 EXIT_SIGTERM = 128 + int(signal.SIGTERM)

@@ -16,10 +16,15 @@ link and anchor must resolve. Besides:
 * light pages: the bytes transferred (every response until the network is idle, the page
   scrolled through; the server compresses text types with gzip, as a static web host does)
   and the time to the ``load`` event, printed for every page with the bytes of the files
-  themselves; a chapter page at most ``MAX_PAGE_BYTES`` transferred and its load within
-  ``MAX_LOAD_S`` (the fastest of up to ``LOAD_TRIES`` cold loads: a busy machine only adds); the
-  whole ``_build/html`` at most ``MAX_BOOK_BYTES``; with JavaScript disabled every plotly
-  figure shows its static image;
+  themselves and against the ``MAX_LOAD_S`` target; a chapter page at most
+  ``MAX_PAGE_BYTES`` transferred in at most ``MAX_REQUESTS`` requests, nothing fetched
+  before its ``load`` event that the page does not need then (``NOT_BEFORE_LOAD``), and its
+  load within ``MAX_LOAD_RATIO`` times that of the book's lightest page
+  (``MINIMAL_PAGE``) measured in the same run, the fastest of up to ``LOAD_TRIES`` cold
+  loads each (a busy machine only adds, and slows both alike: the seconds themselves are
+  the machine's, the ratio is the page's); the whole ``_build/html`` at most
+  ``MAX_BOOK_BYTES``; with JavaScript disabled every plotly figure shows its static
+  image;
 * search offline: the search page, opened from ``file://`` and over http, lists hits with
   snippets of text (no TeX source).
 
@@ -71,11 +76,23 @@ INERT_SCHEMES = {"data", "blob", "about", "chrome-error"}
 TIMEOUT_MS = 60_000
 VIEWPORTS = {"desktop": {"width": 1280, "height": 900}, "phone": {"width": 390, "height": 844}}
 MAX_PAGE_BYTES = 3_000_000   # a chapter page, cold cache
-MAX_LOAD_S = 2.0             # a chapter page's load event, cold cache, localhost
+MAX_REQUESTS = 50            # a chapter page, cold cache, scrolled through (29-39 here)
+MAX_LOAD_S = 2.0             # the target of a chapter page's load event (printed, not asserted)
+MINIMAL_PAGE = "book/references"   # the lightest page: the theme, the text, no figure
+MAX_LOAD_RATIO = 5.0         # a chapter page's load event over MINIMAL_PAGE's (1.4-3.4 here)
 LOAD_TRIES = 3               # cold loads at most, the fastest counts (see _load_s)
+#: What no page needs before its load event: plotly.js (loaded when a figure comes near
+#: the screen), the explorers' code and cases, a notebook, an ipywidgets manager or
+#: RequireJS, MathJax's scripts (the math is typeset at build time) and Font Awesome's
+#: script (its CSS replaces it).  (The theme loads the search index on every page, for
+#: its search box.)
+NOT_BEFORE_LOAD = (r"/vendor/plotly[^/]*\.js", r"/explorers/", r"\.ipynb$",
+                   r"cases\.json", r"widget", r"require(\.min)?\.js", r"mathjax.*\.js$", r"tex-.*\.js",
+                   r"fontawesome.*\.js")
 MAX_BOOK_BYTES = 20_000_000  # _build/html
-#: page -> (bytes transferred, bytes of the files, load s), filled by test_page, printed at the end
-WEIGHTS: dict[str, tuple[int, int, float]] = {}
+#: page -> (bytes transferred, bytes of the files, load s, requests, load / minimal page's),
+#: filled by test_page, printed at the end
+WEIGHTS: dict[str, tuple[int, int, float, int, float]] = {}
 
 
 def _raw_size(url: str) -> int:
@@ -210,9 +227,10 @@ def weights_report() -> list[str]:
     if not WEIGHTS:
         return []
     return (["page weights (cold cache, localhost; transferred with gzip / the files' bytes; "
-             f"load: the fastest of up to {LOAD_TRIES} cold loads when the first is over {MAX_LOAD_S} s):"]
-            + [f"  {doc:40s} {n / 1e6:6.2f} MB / {raw / 1e6:6.2f} MB  load {t:5.2f} s"
-               for doc, (n, raw, t) in WEIGHTS.items()])
+             f"requests; load: the fastest of up to {LOAD_TRIES} cold loads, target {MAX_LOAD_S} s, "
+             f"and its ratio to {MINIMAL_PAGE}'s, at most {MAX_LOAD_RATIO:g} for a chapter):"]
+            + [f"  {doc:40s} {n / 1e6:6.2f} MB / {raw / 1e6:6.2f} MB {k:4d} req  load {t:5.2f} s "
+               f"({ratio:4.2f} x)" for doc, (n, raw, t, k, ratio) in WEIGHTS.items()])
 
 
 def _settle(page, pending: dict, problems: list[str], quiet_ms: int = 500) -> None:
@@ -533,14 +551,20 @@ def _is_chapter(docname: str) -> bool:
 _LOAD_EVENT_JS = "() => performance.getEntriesByType('navigation')[0].loadEventStart / 1000"
 
 
-def _load_s(browser, url: str, first_s: float) -> float:
+#: The resources a page fetched before its ``load`` event (their fetch started before it).
+_BEFORE_LOAD_JS = """() => { const t = performance.getEntriesByType('navigation')[0].loadEventStart;
+  return performance.getEntriesByType('resource').filter(e => e.startTime < t).map(e => e.name); }"""
+
+
+def _load_s(browser, url: str, first_s: float, enough: float = 0.0) -> float:
     """The time to a page's ``load`` event: the fastest of ``LOAD_TRIES`` cold loads (the
-    first, ``first_s``, included), stopping at the first within ``MAX_LOAD_S``.  Another
-    process on the machine can only add to the time a load takes, never take from it, so the
-    fastest load is the page's own time (as ``timeit`` reports the best of its repeats)."""
-    best = first_s
-    for _ in range(LOAD_TRIES - 1):
-        if best <= MAX_LOAD_S:
+    first, ``first_s``, included; None: not loaded yet), stopping at the first within
+    ``enough`` seconds.  Another process on the machine can only add to the time a load
+    takes, never take from it, so the fastest load is the page's own time (as ``timeit``
+    reports the best of its repeats)."""
+    best = float("inf") if first_s is None else first_s
+    for _ in range(LOAD_TRIES - (first_s is not None)):
+        if best <= enough:
             break
         ctx = browser.new_context(viewport=VIEWPORTS["desktop"], device_scale_factor=1)
         try:
@@ -552,8 +576,15 @@ def _load_s(browser, url: str, first_s: float) -> float:
     return best
 
 
+@pytest.fixture
+def minimal_load_s(server, browser):
+    """The load event of MINIMAL_PAGE, the fastest of LOAD_TRIES cold loads, measured
+    now: beside the page under test, since the machine's load changes during a run."""
+    return lambda: _load_s(browser, server + f"{MINIMAL_PAGE}.html", None)
+
+
 @pytest.mark.parametrize("docname", PAGES)
-def test_page(docname, server, browser):
+def test_page(docname, server, browser, minimal_load_s):
     html_file = HTML / f"{docname}.html"
     assert html_file.is_file(), f"{docname} is in _toc.yml but {html_file} was not built"
 
@@ -580,6 +611,8 @@ def test_page(docname, server, browser):
         page.goto(url, wait_until="load")
         _settle(page, pending, problems)
         load_s = page.evaluate(_LOAD_EVENT_JS)
+        early = [u for u in page.evaluate(_BEFORE_LOAD_JS)
+                 if any(re.search(p, urlsplit(u).path) for p in NOT_BEFORE_LOAD)]
         # scroll through the page so that anything loaded on the way counts too
         page.evaluate("""async () => { for (let y = 0; y < document.body.scrollHeight; y += 700) {
             window.scrollTo(0, y); await new Promise(r => setTimeout(r, 30)); } window.scrollTo(0, 0); }""")
@@ -589,20 +622,29 @@ def test_page(docname, server, browser):
             sizes = r.sizes()
             sent += sizes["responseBodySize"] + sizes["responseHeadersSize"]
             raw += _raw_size(r.url)
-        if _is_chapter(docname):  # the target is a chapter's: a slow first load is measured again
-            load_s = _load_s(browser, url, load_s)
-        WEIGHTS[docname] = (sent, raw, load_s)
+        minimal_s = minimal_load_s()
+        if _is_chapter(docname):  # a slow first load is measured again, the fastest counts
+            load_s = _load_s(browser, url, load_s, enough=MAX_LOAD_RATIO * minimal_s)
+            minimal_s = min(minimal_s, minimal_load_s())  # and the minimal page after it
+        ratio = load_s / minimal_s
+        WEIGHTS[docname] = (sent, raw, load_s, len(finished), ratio)
         print(f"{docname}: {sent / 1e6:.2f} MB transferred ({raw / 1e6:.2f} MB of files) in "
-              f"{len(finished)} requests, load event {load_s:.2f} s")
+              f"{len(finished)} requests, load event {load_s:.2f} s (target {MAX_LOAD_S} s), "
+              f"{ratio:.2f} x {MINIMAL_PAGE}'s {minimal_s:.2f} s")
+        problems += [f"fetched before the load event, which the page does not need then: {u}"
+                     for u in early]
         if _is_chapter(docname):
             if sent > MAX_PAGE_BYTES:
                 heavy = sorted(finished, key=lambda r: -r.sizes()["responseBodySize"])[:5]
                 problems.append(f"{sent / 1e6:.2f} MB transferred (at most {MAX_PAGE_BYTES / 1e6:.0f} MB); heaviest: "
                                 + ", ".join(f"{r.url.rsplit('/', 1)[-1][:40]} {r.sizes()['responseBodySize'] / 1e6:.2f} MB"
                                             for r in heavy))
-            if load_s > MAX_LOAD_S:
+            if len(finished) > MAX_REQUESTS:
+                problems.append(f"{len(finished)} requests (at most {MAX_REQUESTS})")
+            if ratio > MAX_LOAD_RATIO:
                 problems.append(f"load event after {load_s:.2f} s, the fastest of {LOAD_TRIES} cold "
-                                f"loads (at most {MAX_LOAD_S} s)")
+                                f"loads: {ratio:.2f} times {MINIMAL_PAGE}'s {minimal_s:.2f} s "
+                                f"(at most {MAX_LOAD_RATIO:g} times)")
         _check_math(page, problems)
         problems += [f"equation wider than its column at 1280 px: {describe_equation(e)}" for e in wide_equations(page)]
         _check_no_widgets(page, problems)
