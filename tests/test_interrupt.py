@@ -13,13 +13,15 @@ import os
 import random
 import resource
 import signal
+import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import run_cli, start_cli
+from helpers import cli_env, run_cli, start_cli
 
 from deltalib import design as dz
 from deltalib import interrupt
@@ -342,3 +344,37 @@ def test_signals_during_kernel_calls_never_break_them():
             thread.join()  # its last signal is recorded here, and dropped with the handlers
     assert outcomes["interrupted"] > 0, outcomes
     np.testing.assert_array_equal(d.reduce_axes(ERRORS, xs, ys, zs, *g).values, reference)
+
+
+def test_importing_the_entry_point_imports_nothing_heavy():
+    """``python -m deltalib`` imports the package, then deltalib.entry, whose first line
+    installs the handlers: neither may import numpy (or scipy, numba) before that."""
+    code = ("import sys, deltalib, deltalib.entry, deltalib.interrupt\n"
+            "print(sorted(m for m in ('numpy', 'scipy', 'numba', 'pymoo') if m in sys.modules))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=cli_env(),
+                       timeout=60)
+    assert p.returncode == 0 and p.stdout.strip() == "[]", p.stdout + p.stderr
+
+
+@pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_the_console_script_stops_cleanly_during_its_imports(sig, status):
+    """The installed ``deltalib`` script (deltalib.entry:main): a signal sent as soon as
+    its handlers are in, while numpy and the rest are being imported, ends as 130 / 143
+    with the one line."""
+    script = Path(sys.executable).with_name("deltalib")
+    if not script.exists():
+        pytest.skip("deltalib is not installed as a console script in this environment")
+    proc = subprocess.Popen([str(script), "level2", *G, "--box", "40,40,30", "--accuracy",
+                             "0.175,0.175,0.2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=cli_env())
+    wait_until(lambda: _caught(proc.pid, signal.SIGTERM), proc, "the handlers")
+    code, out, err, _ = stop(proc, sig)
+    assert (code, out, err) == (status, "", "interrupted\n")
+
+
+def _caught(pid: int, sig) -> bool:
+    """Whether the process catches ``sig`` (``SigCgt`` of ``/proc/PID/status``)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("SigCgt:"):
+            return bool(int(line.split()[1], 16) >> (int(sig) - 1) & 1)
+    return False
