@@ -37,7 +37,12 @@ def _kernel_texts(path, names: list[str]) -> dict:
     return json.loads(nb.cells[-1].outputs[0]["text"])
 
 
-def _session(url: str) -> dict:
+def _session(url: str, wanted: list[str]) -> dict:
+    """Run the chapter in JupyterLab and read its markdown cells once every text of
+    ``wanted`` shows in them and no ``{eval}`` is left as text (jupyterlab-myst renders
+    the roles again with the kernel's values after the cells ran; if one never shows,
+    the test's assertions say which)."""
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as pw:
@@ -52,7 +57,14 @@ def _session(url: str) -> dict:
                 """() => [...document.querySelectorAll('.jp-Notebook .jp-CodeCell .jp-InputPrompt')]
                           .every(p => /\\[\\d+\\]/.test(p.textContent))""", timeout=TIMEOUT_MS * 3)
             wait_idle(page)
-            page.wait_for_timeout(3000)  # markdown cells re-render with the kernel's values
+            try:
+                page.wait_for_function(
+                    """(wanted) => { const t = [...document.querySelectorAll('.jp-Notebook .jp-MarkdownCell')]
+                                     .map(c => c.textContent).join('\\n');
+                                     return !t.includes('{eval}') && wanted.every(w => t.includes(w)); }""",
+                    arg=wanted, timeout=TIMEOUT_MS)
+            except PlaywrightTimeout:
+                pass
             texts = page.evaluate("""() => [...document.querySelectorAll('.jp-Notebook .jp-MarkdownCell')]
                                      .map(c => { const r = c.querySelector('.jp-RenderedMarkdown, .jp-RenderedHTMLCommon, .myst');
                                                  return r ? r.textContent : ''; })""")
@@ -81,7 +93,7 @@ def test_chapter_prose_shows_its_numbers_in_jupyterlab(lab):
     assert names, f"{CHAPTER} states no number with {{eval}}"
     expected = _kernel_texts(src, names)
     with concurrent.futures.ThreadPoolExecutor(max_workers=1) as pool:
-        out = pool.submit(_session, url).result()
+        out = pool.submit(_session, url, sorted(set(expected.values()))).result()
     texts = out["texts"]
     assert len(texts) == len(md), (len(texts), len(md))
     for k, (source, shown) in enumerate(zip(md, texts)):
