@@ -4,6 +4,7 @@
 #   make lab    JupyterLab on notebooks/
 #   make bench  benchmarks: speed of the models and the design, the interval methods, the
 #               tolerance estimators, and the book's explorers (when the book is built)
+#   make stress hundreds of random Ctrl-C / SIGTERM to the long commands, beside CPU hogs
 #   make mutate mutation testing (mutmut) of the models, the design and the config; not
 #               part of make test (slow); make mutate MODULES=deltalib/config.py for one
 #   make clean  remove build outputs (make distclean also removes .venv)
@@ -31,7 +32,7 @@ export PATH := $(BIN):$(PATH)
 export PYTHONDONTWRITEBYTECODE := 1
 export PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD := 1
 
-.PHONY: git-filter venv npm vendor book book-ci test unit notebooks browser chromium lab bench mutate clean distclean
+.PHONY: git-filter venv npm vendor book book-ci test unit notebooks browser chromium lab bench stress mutate clean distclean
 
 ## Python environment: re-created only when the requirements or pyproject change.
 venv: $(VENV_STAMP) git-filter
@@ -124,13 +125,18 @@ browser: $(VENV_STAMP) chromium
 	$(BIN)/python -m pytest tests/browser -q
 
 ## Everything, from scratch: unit tests, notebooks, the book, the browser test.
+## It ends with the time of each stage (also when a stage fails: the stages run so far).
 test: $(VENV_STAMP) git-filter $(VENDOR_STAMP) chromium
-	@start=$$(date +%s); \
-	$(MAKE) --no-print-directory unit; \
-	$(MAKE) --no-print-directory notebooks; \
-	$(MAKE) --no-print-directory book-ci; \
-	$(MAKE) --no-print-directory browser; \
-	echo "make test finished in $$(( $$(date +%s) - start )) s"
+	@start=$$(date +%s); times=""; status=0; \
+	for stage in unit notebooks book-ci browser; do \
+	  t0=$$(date +%s); \
+	  $(MAKE) --no-print-directory $$stage || status=$$?; \
+	  times="$$times $$stage $$(( $$(date +%s) - t0 )) s,"; \
+	  [ $$status -eq 0 ] || break; \
+	done; \
+	echo "stage times:$${times%,}"; \
+	echo "make test $$([ $$status -eq 0 ] && echo finished || echo FAILED) in $$(( $$(date +%s) - start )) s"; \
+	exit $$status
 
 ## JupyterLab with widget state saved in the notebooks, so that a reopened chapter shows its
 ## explorers again without a kernel.
@@ -148,6 +154,14 @@ bench: $(VENV_STAMP)
 	@if [ -d $(HTML) ]; then $(BIN)/python benchmarks/explorers.py; \
 	else echo "benchmarks/explorers.py skipped: it measures the built book (make book first)"; fi
 
+## Interruption under stress (not part of `make test`, which runs the same test with 24
+## runs): STRESS_RUNS random SIGINT / SIGTERM to design, level2, tolerance --box and atlas,
+## two CPU-hungry processes beside them; every run must end 130 / 143 with the one line.
+STRESS_RUNS ?= 300
+stress: $(VENV_STAMP)
+	DELTALIB_STRESS_RUNS=$(STRESS_RUNS) DELTALIB_STRESS_HOGS=2 \
+	  $(BIN)/python -m pytest -q -s -p no:cacheprovider tests/test_interrupt_stress.py
+
 ## Mutation testing (not part of `make test`): mutmut plants small changes in MODULES and
 ## runs, for each, the tests of MUTATE_TESTS that call the changed function; a change no
 ## test notices "survives".  The run works in a copy ($(MUTATE)/work) whose pyproject.toml
@@ -155,12 +169,17 @@ bench: $(VENV_STAMP)
 ## The report, $(MUTATE)/report.txt, counts the outcomes and shows every survivor's diff.
 MUTMUT_VERSION := 3.10.0
 MUTATE := $(BUILD)/mutate
-MODULES ?= deltalib/config.py deltalib/design.py deltalib/kinematics.py deltalib/workspace.py \
+MODULES ?= deltalib/config.py deltalib/design.py deltalib/level1.py deltalib/level2.py \
+           deltalib/sizing.py deltalib/runs.py deltalib/kinematics.py deltalib/workspace.py \
            deltalib/stiffness.py deltalib/accuracy.py deltalib/objectives.py
 MUTATE_JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 # the tests that cover each module
 MUTATE_TESTS_deltalib/config.py := tests/test_config.py
-MUTATE_TESTS_deltalib/design.py := tests/test_design.py tests/test_objectives.py tests/test_usable.py
+MUTATE_TESTS_deltalib/design.py := tests/test_design.py tests/test_objectives.py tests/test_usable.py tests/test_member_failure.py
+MUTATE_TESTS_deltalib/level1.py := tests/test_design.py tests/test_objectives.py tests/test_usable.py
+MUTATE_TESTS_deltalib/level2.py := tests/test_design.py tests/test_objectives.py tests/test_physics.py
+MUTATE_TESTS_deltalib/sizing.py := tests/test_memory.py
+MUTATE_TESTS_deltalib/runs.py := tests/test_checkpoint.py tests/test_design.py
 MUTATE_TESTS_deltalib/kinematics.py := tests/test_kinematics.py tests/test_error_index.py tests/test_physics.py tests/test_kernels.py
 MUTATE_TESTS_deltalib/workspace.py := tests/test_workspace.py tests/test_design.py
 MUTATE_TESTS_deltalib/stiffness.py := tests/test_stiffness.py tests/test_grid_indices.py tests/test_kernels.py

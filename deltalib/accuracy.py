@@ -38,6 +38,7 @@ from scipy import optimize
 from . import backend as _backend
 from . import budget as _budget
 from . import robot as _robot
+from . import interrupt
 from .errors import DeltaError, FirstBad, InputError, raise_first
 from .geometry import Geometry, as_points, check_far, from_unit, to_unit
 from .kernels.status import ERRORS, NO_ASSEMBLY, ROBOT_ERRORS
@@ -195,10 +196,12 @@ def geometric_error(geometry: Geometry, points, eps_rad, *, invalid: str = "rais
 
     Notes
     -----
-    Algorithm 1 takes the maximum over the eight corners only; that this is the maximum
-    over the whole input box is Briot & Bonev's result under the condition that the input
-    box contains no type I configuration (:func:`deltalib.usable.input_box_type1` checks
-    it).  :func:`box_maximum` tests the result at a point.
+    Algorithm 1 takes the maximum over the eight corners only.  That this is the maximum
+    over the whole input box is quoted from Briot & Bonev under the condition that the
+    input box contains no type I configuration (:func:`deltalib.usable.input_box_type1`
+    checks it); the gradient argument shows only that no interior point of the box is a
+    maximum where J is regular, not that no point of a face or an edge is, so the corner
+    property is an empirical finding: :func:`box_maximum` tests it at a point.
     The corner poses keep P_0's assembly mode (of the two sphere intersections, the one
     nearer to P_0), not the larger-z rule of :func:`~deltalib.kinematics.fk`; the two differ
     where the plane of the sphere centres is near vertical.
@@ -368,6 +371,7 @@ def workspace_errors(geometry: Geometry, points, eps_rad, *, chunk: int = 65536,
     bad = FirstBad()  # the first bad point of each class: nothing kept per point
     best = np.full(4, -np.inf)
     for start in range(0, len(flat), int(chunk)):
+        interrupt.check()  # a safe point between two chunks
         P0u, Pc, status, measure = _corner_positions(gs, flat[start:start + int(chunk)], eps)
         if not bad.note(status, measure, start):
             best = np.maximum(best, [x.max() for x in _bounds_from_positions(P0u, Pc)])

@@ -36,6 +36,7 @@ import json
 import logging
 import math
 import os
+import queue
 import signal
 import threading
 import time
@@ -43,7 +44,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from . import __version__
+from . import __version__, interrupt
 from .config import ConfigError, DesignConfig, config_from_dict, read_toml
 from .design import DesignError, design
 
@@ -55,7 +56,7 @@ __all__ = ["ATLAS_KEYS", "Atlas", "Cell", "AtlasStore", "AtlasResult", "split_at
 ATLAS_KEYS = ("boxes", "targets", "seeds")
 #: File name of the combined table in the output folder.
 TABLE_NAME = "atlas.csv"
-_FORMAT = 1  # layout of a cell file
+_FORMAT = 2  # layout of a cell file (2: the selected member's singularity measures)
 
 
 # --- the [atlas] section --------------------------------------------------------------
@@ -171,10 +172,15 @@ def _worker_name() -> str:
         return f"local pid {os.getpid()}"
 
 
+def _finite(x) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
 def run_cell(config_dict: dict, numba_threads: int | None = None) -> dict:
     """Run the cascade of one cell (``config_dict``: :meth:`DesignConfig.as_dict`) and
-    return its record: ``selected`` (a, b, R, r, eps_d_deg, axis and the objectives by
-    name; None when the requirement has no feasible design, and then ``error`` says why),
+    return its record: ``selected`` (a, b, R, r, eps_d_deg, axis, the smallest type I and
+    type II measures over the grid of W_P ``min_type1``, ``min_type2``, and the objectives
+    by name; None when the requirement has no feasible design, and then ``error`` says why),
     ``pareto_size``, ``seconds`` (wall time of the cascade), ``worker`` (the Dask worker's
     address), ``pid``.  ``numba_threads``: numba's thread count in this process, set so
     that the workers of one machine do not oversubscribe its cores (None: unchanged)."""
@@ -190,6 +196,7 @@ def run_cell(config_dict: dict, numba_threads: int | None = None) -> dict:
     else:
         m = res.selected
         selected = {**m.geometry.as_dict(), "eps_d_deg": m.eps_d_deg, "axis": m.level2.axis,
+                    "min_type1": _finite(m.min_type1), "min_type2": _finite(m.min_type2),
                     **{k: float(v) for k, v in m.objectives.items()}}
         size, error = len(res.members), None
     return {"selected": selected, "pareto_size": size, "error": error,
@@ -272,16 +279,13 @@ def local_threads(n_workers: int) -> int:
     return max(1, (os.cpu_count() or 1) // max(1, n_workers))
 
 
-@contextlib.contextmanager
-def _sigint_ignored():
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
+def dask_setup(worker) -> None:
+    """Run in every worker process of a local cluster as it starts (Dask's ``preload`` of
+    this module), a restarted one too: ignore SIGINT.  Ctrl-C on a terminal reaches the
+    whole process group, and it is the client that stops the cluster cleanly (the
+    client's own handlers record the signal: :mod:`deltalib.interrupt`)."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 @contextlib.contextmanager
@@ -309,8 +313,8 @@ def atlas_client(scheduler: str | None = None, workers: int | None = None, *,
     # NUMBA_NUM_THREADS joins Dask's pre-spawn environment (OMP, MKL, OpenBLAS on one thread)
     # so that it is set before a worker imports numba; Dask sets these in this process's
     # environment while it spawns, so the previous value is put back afterwards.  The
-    # worker processes ignore SIGINT (inherited at spawn): Ctrl-C on a terminal reaches the
-    # whole process group, and it is this process that stops the cluster cleanly.
+    # worker processes ignore SIGINT (dask_setup, preloaded): Ctrl-C on a terminal reaches
+    # the whole process group, and it is this process that stops the cluster cleanly.
     import dask
 
     pre = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
@@ -320,20 +324,23 @@ def atlas_client(scheduler: str | None = None, workers: int | None = None, *,
         # Dask's statistical profiler samples every thread's stack every 10 ms under the
         # GIL, a cost to the pure-Python parts of the GA; the dashboard works without it.
         with dask.config.set({"distributed.nanny.pre-spawn-environ": pre,
-                              "distributed.worker.profile.enabled": False}), _sigint_ignored():
+                              "distributed.worker.profile.enabled": False}), interrupt.patient():
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   dashboard_address=dashboard_address, silence_logs=logging.ERROR)
+                                   dashboard_address=dashboard_address, silence_logs=logging.ERROR,
+                                   preload=[__name__])
     finally:
         _restore_environ(saved)
     try:
-        client = Client(cluster)
+        with interrupt.patient():
+            client = Client(cluster)
         try:
             yield client, threads
         finally:
-            _quiet_shutdown(client)
-            client.close()
+            with interrupt.patient():
+                _quiet_shutdown(client)
+                client.close()
     finally:
-        with _quiet_logs_here():
+        with _quiet_logs_here(), interrupt.patient():
             cluster.close()
         # a nanny that restarts a dead worker sets the pre-spawn environment in this
         # process again; numba here would then refuse its own thread count
@@ -396,13 +403,53 @@ class AtlasResult:
     scheduler: str
     table: Path
 
+    @property
+    def infeasible(self) -> list:
+        """The requirements (box, targets) for which no seed found a selectable design, in
+        the atlas's order."""
+        found: dict = {}
+        for c in self.cells:
+            key = (tuple(c["box"]), tuple(c["targets"]))
+            found[key] = found.get(key, False) or c["selected"] is not None
+        return [key for key, ok in found.items() if not ok]
+
+    @property
+    def n_infeasible(self) -> int:
+        """How many requirements (box, targets) have no design in any seed."""
+        return len(self.infeasible)
+
     def as_dict(self) -> dict:
-        """The JSON layout of ``deltalib atlas --json``."""
+        """The JSON layout of ``deltalib atlas --json``: the cells, ``computed``,
+        ``reused``, ``scheduler`` and ``n_infeasible``."""
         keys = ("box", "targets", "seed", "selected", "pareto_size", "seconds", "worker", "error")
         return {"cells": [{k: c[k] for k in keys} for c in self.cells], "computed": self.computed,
-                "reused": self.reused, "scheduler": self.scheduler}
+                "reused": self.reused, "scheduler": self.scheduler, "n_infeasible": self.n_infeasible}
 
 
+#: Longest wait for a cell between two checks for Ctrl-C / SIGTERM, seconds.
+WAIT_S = 0.2
+
+
+def _completed(futures):
+    """The futures in the order they finish (a finished cell's result, an error, a
+    cancellation), like distributed's ``as_completed``; while waiting, a signal is acted
+    on every :data:`WAIT_S` seconds (:func:`deltalib.interrupt.check`), since the handlers
+    only record it and a wait without a timeout would never notice."""
+    done: queue.Queue = queue.Queue()
+    for fut in futures:
+        fut.add_done_callback(done.put)  # called from the client's thread
+    for _ in range(len(futures)):
+        while True:
+            interrupt.check()
+            try:
+                fut = done.get(timeout=WAIT_S)
+            except queue.Empty:
+                continue
+            break
+        yield fut
+
+
+@interrupt.deferring
 def run_atlas(atlas: Atlas, out_dir, client, *, numba_threads: int | None = None,
               progress: Callable | None = None, submitted: Callable | None = None) -> AtlasResult:
     """Run every cell of ``atlas`` not already finished in ``out_dir`` on the Dask
@@ -412,8 +459,6 @@ def run_atlas(atlas: Atlas, out_dir, client, *, numba_threads: int | None = None
     after each computed cell.  ``submitted(futures)`` is called once the cells are on the
     cluster (tests use it).  Returns an :class:`AtlasResult`; an error other than "no
     feasible design" in a cell is raised."""
-    from distributed import as_completed
-
     store = AtlasStore(out_dir)
     cells = atlas.cells()
     records = {}
@@ -437,7 +482,7 @@ def run_atlas(atlas: Atlas, out_dir, client, *, numba_threads: int | None = None
     if submitted:
         submitted(futures)
     try:
-        for fut in as_completed(futures):
+        for fut in _completed(futures):
             cell = by_key[fut.key]
             records[cell.name] = store.save(cell, fut.result())
             store.write_table(cells, records, objectives)

@@ -10,7 +10,7 @@ import sys
 import time
 
 import pytest
-from helpers import run_cli
+from helpers import run_cli, run_cli_batch
 
 from deltalib import __version__
 from deltalib.atlas import TABLE_NAME, atlas_client, atlas_from_dict, load_atlas, run_atlas
@@ -27,13 +27,14 @@ boxes = [[40, 40, 30], [30, 30, 20]]
 targets = [[0.175, 0.175, 0.2]]
 seeds = [1, 2]
 """
-# cells of a few seconds each, so that a signal or a kill lands while cells are running
+# cells of a second or more each: a signal sent when the first cell file appears, or a
+# kill sent when a worker reports a cell running, lands while the other cells run
 SLOW = """
 [workspace]
 grid = [10, 10, 6]
 [ga]
 population = 8
-generations = 700
+generations = 250
 [atlas]
 boxes = [[40, 40, 30], [30, 30, 20]]
 targets = [[0.175, 0.175, 0.2]]
@@ -76,14 +77,16 @@ def test_four_cells_match_design_then_reuse(tmp_path):
     assert [(c["box"], c["targets"], c["seed"]) for c in first["cells"]] == \
         [(list(c.box), list(c.targets), c.seed) for c in cells]
     assert all(c["worker"].startswith("tcp://") for c in first["cells"])
-    # the same cells one by one with `deltalib design`
+    # the same cells one by one with `deltalib design` (one interpreter for the four)
+    designs = run_cli_batch({cell.name: ["design", "--config", str(write(tmp_path, cell_toml(cell),
+                                                                          f"{cell.name}.toml")), "--json"]
+                             for cell in cells})
     for rec, cell in zip(first["cells"], cells):
-        toml = write(tmp_path, cell_toml(cell), f"{cell.name}.toml")
-        d = run("design", "--config", str(toml), "--json")
+        d = designs[cell.name]
         assert d.returncode == 0, d.stderr
         sel = json.loads(d.stdout)["selected"]
         got = rec["selected"]
-        for k in ("a", "b", "R", "r", "eps_d_deg", "kappa_W", "eta_W"):
+        for k in ("a", "b", "R", "r", "eps_d_deg", "kappa_W", "eta_W", "min_type1", "min_type2"):
             assert got[k] == pytest.approx(sel[k], rel=1e-12, abs=0), (cell.name, k)
         assert got["axis"] == sel["level2"]["axis"]
         assert rec["pareto_size"] == len(json.loads(d.stdout)["pareto"])
@@ -115,6 +118,27 @@ def test_four_cells_match_design_then_reuse(tmp_path):
     assert third["computed"] == 1 and third["reused"] == 3
     assert third["cells"][2]["selected"] == first["cells"][2]["selected"]
     assert json.loads(f.read_text())["version"] == __version__
+
+
+def test_n_infeasible_counts_the_requirements_without_a_design_in_any_seed():
+    """A requirement is infeasible when no seed found a design (chapter 9 reads the count
+    from here); one seed with a design makes it feasible."""
+    from deltalib.atlas import AtlasResult, run_cell
+    huge = config_from_dict({"workspace": {"grid": [6, 6, 4], "box": [400, 400, 300]},
+                             "ga": {"population": 8, "generations": 3}})
+    rec = run_cell(huge.as_dict())  # no robot within the side constraints reaches that box
+    assert rec["selected"] is None and "Level 1 found no feasible design" in rec["error"]
+    t = [0.175, 0.175, 0.2]
+    sel = {"a": 1.0, "eps_d_deg": 0.1}
+    cells = [{"box": [40, 40, 30], "targets": t, "seed": 1, "selected": None},
+             {"box": [40, 40, 30], "targets": t, "seed": 2, "selected": sel},
+             {"box": [400, 400, 300], "targets": t, "seed": 1, "selected": None},
+             {"box": [400, 400, 300], "targets": t, "seed": 2, "selected": None}]
+    for c in cells:
+        c.update(pareto_size=0, seconds=0.0, worker="w", error=None)
+    res = AtlasResult(cells, 4, 0, "", None)
+    assert res.infeasible == [((400, 400, 300), tuple(t))] and res.n_infeasible == 1
+    assert res.as_dict()["n_infeasible"] == 1
 
 
 def test_changed_config_is_not_reused(tmp_path):
@@ -171,24 +195,28 @@ def test_interrupted_run_resumes_to_the_same_atlas(tmp_path, slow_reference):
     assert all(_same(rec, slow_reference[n]) for rec, n in zip(res["cells"], names))
 
 
+def _executing(dask_worker):
+    """In a worker: the keys of the tasks it is executing now."""
+    return sorted(ts.key for ts in dask_worker.state.executing)
+
+
 def test_killed_worker_still_yields_the_complete_atlas(tmp_path, slow_reference):
     atlas = load_atlas(write(tmp_path, SLOW))
     killed = {}
 
     def kill_one(futures):
-        # wait until a worker is inside a cell, then SIGKILL its process
+        # wait until a worker runs a cell (its own state says so), then SIGKILL its process
         client = futures[0].client
-        deadline = time.time() + 60
+        deadline = time.time() + 120
         while True:
-            busy = {w: ts for w, ts in client.processing().items() if ts}
-            if busy or time.time() > deadline:
+            running = {w: keys for w, keys in client.run(_executing).items() if keys}
+            if running or time.time() > deadline:
                 break
             time.sleep(0.05)
-        assert busy, "no cell started"
+        assert running, "no cell started"
         pids = client.run(os.getpid)
-        addr = sorted(busy)[0]
-        time.sleep(0.5)  # well inside the cell, which takes seconds
-        killed["pid"], killed["tasks"] = pids[addr], set(busy[addr])
+        addr = sorted(running)[0]
+        killed["pid"], killed["tasks"] = pids[addr], set(running[addr])
         os.kill(pids[addr], signal.SIGKILL)
 
     keys = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
