@@ -7,7 +7,9 @@ For the selected design G* of the case study and the box of Table 6-2 centred at
 with every length toleranced +/- T (default 0.01 cm), prints the wall time of
 
 * the first-order estimate (numpy; closed form) over the grid;
-* the worst case (first-order vertices + vertex ascent) over the grid, compiled and numpy;
+* the worst case (first-order vertices, vertex ascent, local ascent into the box) over the
+  grid, compiled and numpy, and compiled with every parameter class toleranced (the
+  lengths and joint heights +/- T, the four angle classes +/- 0.01 degree) and after homing;
 * Monte Carlo with ``--samples`` built robots per grid point, compiled (reduced in the
   kernel), and numpy timed on a subset and extrapolated;
 * the certified bound over the whole box (codac branch and bound, ``--max-boxes``);
@@ -71,6 +73,7 @@ def main(argv=None) -> int:
     tol = tl.tolerance_vector(args.tol_length)
     # compile the kernels before timing (numba caches them on disk after the first run)
     tl.worst_case(g, pts[:4], tol, backend="numba")
+    tl.worst_case(g, pts[:4], tol, homed=True, backend="numba")
     tl.monte_carlo(g, pts[:4], tol, samples=16, backend="numba")
     level2(g, casestudy.TARGETS, box=casestudy.BOX, grid=(2, 2, 2))
 
@@ -87,6 +90,13 @@ def main(argv=None) -> int:
     add("worst case (compiled)", f"{n} points", t, wc)
     wc_np, t = _timed(lambda: tl.worst_case(g, pts, tol, backend="numpy").estimate.array().max(axis=0))
     add("worst case (numpy)", f"{n} points", t, wc_np)
+    A = np.radians(0.01)
+    every = tl.tolerance_vector(args.tol_length, A, A, tol_height=args.tol_length, tol_tilt_rad=A,
+                                tol_platform_angle_rad=A)
+    wc_all, t = _timed(lambda: tl.worst_case(g, pts, every, backend="numba").estimate.array().max(axis=0))
+    add("worst case, every class (compiled)", f"{n} points, 33 deviations", t, wc_all)
+    wc_h, t = _timed(lambda: tl.worst_case(g, pts, tol, homed=True, backend="numba").estimate.array().max(axis=0))
+    add("worst case after homing (compiled)", f"{n} points", t, wc_h)
     sub = pts[::args.mc_stride]
     mc, t = _timed(lambda: tl.monte_carlo(g, sub, tol, samples=args.samples, backend="numba"))
     note = "" if args.mc_stride == 1 else f"measured on {len(sub)} points, x{n / len(sub):.4g} extrapolated"

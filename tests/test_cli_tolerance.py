@@ -68,7 +68,7 @@ def test_case_study_box_with_allowable_tolerance():
     out = parse(res.stdout)
     check_order(out)
     T_d = out["allowable"]["tol_length"]
-    pts = tl._prescribed_points(G_STAR, casestudy.BOX, None, (3, 3, 3))
+    pts = tl.prescribed_points(G_STAR, casestudy.BOX, None, (3, 3, 3))
     at = tl.worst_case(G_STAR, pts, tl.tolerance_vector(T_d)).estimate.array().max(axis=0)[:3]
     above = tl.worst_case(G_STAR, pts, tl.tolerance_vector(1.01 * T_d)).estimate.array().max(axis=0)[:3]
     assert np.all(at <= casestudy.TARGETS) and np.any(above > casestudy.TARGETS)
@@ -109,6 +109,92 @@ def test_text_output_and_normal_distribution():
 def test_bad_input_one_line_exit_2(args, message):
     res = run(*args, "--json")
     assert res.returncode == 2
+    assert res.stdout == ""
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], res.stderr
+
+
+# --------------------------------------------------------------------------- the whole model
+NEW = ["--tol-height", "0.01", "--tol-tilt-deg", "0.01", "--tol-platform-angle-deg", "0.01"]
+
+
+def full_tol():
+    return tl.tolerance_vector(0.01, math.radians(0.01), math.radians(0.02), tol_height=0.01,
+                               tol_tilt_rad=math.radians(0.01), tol_platform_angle_rad=math.radians(0.01))
+
+
+def test_new_classes_and_after_homing_match_the_library():
+    res = run("--point", "5,-5,75", "--tol-length", "0.01", "--tol-angle-deg", "0.01", "--eps-deg", "0.02",
+              *NEW, "--samples", "300", "--seed", "3", "--after-homing", "--json")
+    assert res.returncode == 0, res.stderr
+    out = parse(res.stdout)
+    assert set(out) == {"linear", "worst_case", "monte_carlo", "certified", "after_homing"}
+    P, tol = [5.0, -5.0, 75.0], full_tol()
+    assert out["worst_case"] == pytest.approx(tl.worst_case(G_STAR, P, tol).estimate.as_dict(), rel=1e-12)
+    h = out["after_homing"]
+    assert h["worst_case"] == pytest.approx(tl.worst_case(G_STAR, P, tol, homed=True).estimate.as_dict(), rel=1e-12)
+    assert h["linear"] == pytest.approx(tl.linear(G_STAR, P, tol, homed=True).as_dict(), rel=1e-12)
+    assert h["certified"] is None
+    for k in KEYS:  # the certified bound covers every class; the gap is reported beside it
+        assert out["worst_case"][k] <= out["certified"][k]
+        assert out["certified"]["gap"][k] == pytest.approx(out["certified"][k] / out["worst_case"][k] - 1, rel=1e-9)
+        assert h["monte_carlo"][k] <= h["worst_case"][k]
+
+
+def test_allocation_on_the_command_line():
+    res = run("--box", "40,40,30", "--grid", "3,3,3", "--tol-length", "0.01", "--samples", "50",
+              "--max-boxes", "60", "--accuracy", "0.175,0.175,0.2", "--allocate",
+              "--cost", "length=1,height=2,angle=1,tilt=1", "--json")
+    assert res.returncode == 0, res.stderr
+    out = parse(res.stdout)
+    assert set(out["allocation"]) == {"length", "height", "angle", "tilt"}
+    pts = tl.prescribed_points(G_STAR, casestudy.BOX, None, (3, 3, 3))
+    deg = math.pi / 180
+    a = tl.allocate(G_STAR, casestudy.TARGETS, {"length": 1.0, "height": 2.0, "angle": deg, "tilt": deg},
+                    points=pts)
+    for c, v in a.tolerances.items():
+        assert out["allocation"][c] == pytest.approx(math.degrees(v) if c in tl.ANGULAR_CLASSES else v, rel=1e-9)
+    rep = out["allocation_report"]
+    assert rep["units"]["angle"] == "deg" and rep["dual_bound"] <= rep["linear_cost"] * (1 + 1e-12)
+    assert all(rep["errors"][k] <= t for k, t in zip(("dx", "dy", "dz"), casestudy.TARGETS))
+
+
+def test_a_robot_file_is_toleranced_as_it_is(tmp_path):
+    from deltalib import robot as rb
+    from deltalib.robotfile import load_robot, save_robot
+
+    robot = rb.Robot.nominal(G_STAR).replace(b=[79.95, 79.90, 79.93], theta0=[1e-3, 0, -2e-3],
+                                              tilt_radial=[0.002, 0, 0])
+    path = tmp_path / "built.toml"
+    save_robot(robot, path)
+    loaded = load_robot(path)
+    res = run_cli("tolerance", "--robot", str(path), "--point", "3,2,72", "--tol-length", "0.01", "--tol-height", "0.01",
+                  "--samples", "100", "--json", timeout=300)
+    assert res.returncode == 0, res.stderr
+    out = parse(res.stdout)
+    tol = tl.tolerance_vector(0.01, tol_height=0.01)
+    assert out["worst_case"] == pytest.approx(tl.worst_case(loaded, [3.0, 2.0, 72.0], tol).estimate.as_dict(),
+                                              rel=1e-12)
+    nominal = tl.worst_case(G_STAR, [3.0, 2.0, 72.0], tol).estimate.as_dict()
+    assert out["worst_case"]["dx"] != pytest.approx(nominal["dx"], rel=1e-6)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--point", "0,0,75", "--tol-length", "0.01", "--allocate"], "--allocate needs the targets"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--cost", "length=1"], "--cost goes with --allocate"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--accuracy", "0.175,0.175,0.2", "--allocate",
+      "--cost", "width=1"], "unknown parameter class 'width'"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--accuracy", "0.175,0.175,0.2", "--allocate",
+      "--cost", "length=-1"], "must be positive"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--accuracy", "0.175,0.175,0.2", "--allocate",
+      "--cost", "length"], "class=weight pairs"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--tol-height", "-1"], "--tol-height must be non-negative"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--tol-tilt-deg", "50"], "beyond deltalib.robot's limit"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--tol-platform-angle-deg", "95"], "below 90 degrees"),
+])
+def test_bad_new_options_one_line_exit_2(args, message):
+    res = run(*args, "--json")
+    assert res.returncode == 2, res.stderr
     assert res.stdout == ""
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], res.stderr

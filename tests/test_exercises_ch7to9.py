@@ -38,16 +38,14 @@ def test_7_2_certified_eps_from_the_bounds_by_hand():
 
 def test_8_1_equal_radius_deviations_cancel_exactly():
     pts = box_grid((20.0, 20.0, 10.0), G_STAR.home, (3, 3, 3)).reshape(-1, 3)
-    for leg in range(3):
-        q = np.zeros(18)
-        q[6 + leg] = q[9 + leg] = 1.0           # delta R_i = delta r_i = 1 cm
+    for leg in range(1, 4):
+        q = tl.deviation(**{f"R_{leg}": 1.0, f"r_{leg}": 1.0})   # delta R_i = delta r_i = 1 cm
         assert np.abs(tl.pose_error(G_STAR, pts, q)).max() < 1e-9
-        q[9 + leg] = 0.0                         # delta R_i alone moves the platform
+        q = tl.deviation(**{f"R_{leg}": 1.0})                    # delta R_i alone moves the platform
         assert np.abs(tl.pose_error(G_STAR, pts, q)).max() > 1e-2
-    q = np.zeros(18)
-    q[6], q[9], q[12] = 1.0, 1.0, math.radians(1.0)  # with the joint rotated they do not
-    q_r = q.copy()
-    q_r[6] = q_r[9] = 0.0
+    # with the base joint rotated they do not
+    q = tl.deviation(R_1=1.0, r_1=1.0, phi_1=math.radians(1.0))
+    q_r = tl.deviation(phi_1=math.radians(1.0))
     assert not np.allclose(tl.pose_error(G_STAR, pts, q), tl.pose_error(G_STAR, pts, q_r))
 
 

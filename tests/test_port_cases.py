@@ -181,13 +181,13 @@ def test_tolerance_answers_hold_independently(cases):
     for c in tol_cases[:: max(1, len(tol_cases) // 6)]:
         G, P, T, A, eps = c["args"]
         g = Geometry(**G)
-        t = tl.tolerance_vector(T, np.radians(A), np.radians(eps))
+        t = tl.tolerance_vector(T, np.radians(A), np.radians(eps))[tl.CLASSIC]  # the port's 18
         # central differences of the pose error, column by column
         S = np.zeros((3, 18))
         for j in range(18):
             dq = np.zeros(18)
             dq[j] = 1e-6 * (1.0 if j < 12 else 1e-2)
-            S[:, j] = (tl.pose_error(g, P, dq) - tl.pose_error(g, P, -dq)) / (2 * dq[j])
+            S[:, j] = (tl.pose_error(g, P, tl.from_classic(dq)) - tl.pose_error(g, P, tl.from_classic(-dq))) / (2 * dq[j])
         per_axis = np.abs(S) @ t
         lin = c["expect"]["linear"]
         assert [lin["dx"], lin["dy"], lin["dz"]] == pytest.approx(per_axis, rel=1e-5, abs=1e-12)
@@ -196,7 +196,7 @@ def test_tolerance_answers_hold_independently(cases):
         signs = rng.choice([-1.0, 1.0], size=(400, len(active)))
         q = np.zeros((400, 18))
         q[:, active] = signs * t[active]
-        e = tl.pose_error(g, P, q)
+        e = tl.pose_error(g, P, tl.from_classic(q))
         assert np.abs(e).max(axis=0).tolist() <= [wc["dx"] * (1 + 1e-12), wc["dy"] * (1 + 1e-12), wc["dz"] * (1 + 1e-12)]
         assert np.linalg.norm(e, axis=1).max() <= wc["overall"] * (1 + 1e-12)
         # the first-order vertices: each leg's parameters pushing its effective length one way
@@ -205,7 +205,7 @@ def test_tolerance_answers_hold_independently(cases):
             qv = np.zeros(18)
             for j in active:
                 qv[j] = s[j % 3] * np.sign(S[:, j] @ S[:, 3 + j % 3]) * t[j]  # sign of k_j: db_i has k = 1
-            best = max(best, float(np.linalg.norm(tl.pose_error(g, P, qv))))
+            best = max(best, float(np.linalg.norm(tl.pose_error(g, P, tl.from_classic(qv)))))
         assert wc["overall"] >= best * (1 - 1e-9)
 
 

@@ -2,8 +2,10 @@
 
 References computed here without the module's arithmetic: the built robot is assembled
 from its joints with rotation matrices and solved by Newton's method on the three loop
-closures; derivatives by central differences; the worst case by enumerating every vertex
-of the tolerance box."""
+closures, or built as a deltalib.robot.Robot and solved by its own forward kinematics;
+derivatives by central differences; the worst case by enumerating every vertex of the
+tolerance box.  Deviations are of the robot's 33 parameters (deltalib.robot.NAMES);
+``tl.from_classic`` places the 18 of a, b, R, r, phi, theta0."""
 
 from __future__ import annotations
 
@@ -13,6 +15,7 @@ import numpy as np
 import pytest
 
 from deltalib import casestudy
+from deltalib import robot as rb
 from deltalib import tolerance as tl
 from deltalib.accuracy import geometric_error
 from deltalib.errors import AssemblyError, DeltaError, InputError, UnreachableError
@@ -68,16 +71,23 @@ def built_by_newton(g, theta, q, start):
     return P
 
 
+def deviation_33(rng, length, angle):
+    """A random deviation of all 33 parameters: lengths within +/- length, angles within
+    +/- angle (radians)."""
+    ang = np.isin(tl.KIND, [rb.PARAMETERS.index(p) for p in rb.ANGLES])
+    return np.where(ang, rng.uniform(-angle, angle, 33), rng.uniform(-length, length, 33))
+
+
 def test_zero_deviation_is_the_nominal_robot():
     rng = np.random.default_rng(0)
     for _ in range(5):
         g = random_geometry(rng)
         theta = rng.uniform(-0.4, 0.6, (20, 3))
         P, ok = fk(g, theta, invalid="nan")
-        Pb = tl.built_fk(g, theta[ok], np.zeros(18))
+        Pb = tl.built_fk(g, theta[ok], np.zeros(33))
         np.testing.assert_allclose(Pb, P[ok], atol=1e-10 * g.b)
         pts = np.array([random_point(g, rng) for _ in range(10)])
-        np.testing.assert_allclose(tl.pose_error(g, pts, np.zeros(18)), 0.0, atol=1e-10 * g.b)
+        np.testing.assert_allclose(tl.pose_error(g, pts, np.zeros(33)), 0.0, atol=1e-10 * g.b)
 
 
 def test_built_robot_against_newton_on_its_joints():
@@ -86,7 +96,7 @@ def test_built_robot_against_newton_on_its_joints():
         g = random_geometry(rng)
         P0 = random_point(g, rng)
         q = np.concatenate([rng.uniform(-0.3, 0.3, 12), rng.uniform(-0.01, 0.01, 6)])
-        e = tl.pose_error(g, P0, q)
+        e = tl.pose_error(g, P0, tl.from_classic(q))
         ref = built_by_newton(g, ik(g, P0), q, P0)
         np.testing.assert_allclose(P0 + e, ref, atol=1e-9 * g.b)
 
@@ -96,12 +106,12 @@ def test_sensitivity_against_central_differences():
     for _ in range(8):
         g = random_geometry(rng)
         P0 = random_point(g, rng)
-        q = np.concatenate([rng.uniform(-0.2, 0.2, 12), rng.uniform(-0.005, 0.005, 6)])
+        q = deviation_33(rng, 0.2, 0.005)
         S = tl.sensitivity(g, P0, q)
         h = 1e-6
-        num = np.empty((3, 18))
-        for j in range(18):
-            d = np.zeros(18)
+        num = np.empty((3, 33))
+        for j in range(33):
+            d = np.zeros(33)
             d[j] = h
             num[:, j] = (tl.pose_error(g, P0, q + d) - tl.pose_error(g, P0, q - d)) / (2 * h)
         np.testing.assert_allclose(S, num, atol=1e-6 * np.abs(S).max())
@@ -110,7 +120,7 @@ def test_sensitivity_against_central_differences():
 def test_actuator_columns_are_the_jacobian_and_legs_share_a_direction():
     pts = G_STAR.home + np.array([[0, 0, 0], [10, -5, 8], [-15, 12, -10.0]])
     S = tl.sensitivity(G_STAR, pts)
-    np.testing.assert_allclose(S[:, :, 15:], jacobian(G_STAR, pts), atol=1e-10)
+    np.testing.assert_allclose(S[:, :, tl.class_mask("eps")], jacobian(G_STAR, pts), atol=1e-10)
     # every parameter of leg i moves P along the same column of Jp^-1 (rank one per leg)
     for leg in range(3):
         cols = S[:, :, tl.LEG == leg]
@@ -235,7 +245,7 @@ def test_allowable_length_meets_the_targets_and_one_percent_more_does_not():
     grid = (4, 4, 3)
     eps = math.radians(0.05)
     res = tl.allowable_length(G_STAR, casestudy.TARGETS, box=casestudy.BOX, grid=grid, eps_rad=eps)
-    pts = tl._prescribed_points(G_STAR, casestudy.BOX, None, grid)
+    pts = tl.prescribed_points(G_STAR, casestudy.BOX, None, grid)
 
     def errs(T):
         return tl.worst_case(G_STAR, pts, tl.tolerance_vector(T, 0, eps)).estimate.array().max(axis=0)[:3]
@@ -257,10 +267,12 @@ def test_tradeoff_decreases_and_reaches_level2():
 
 
 @pytest.mark.parametrize("tol, match", [
-    (np.zeros(17), "vector of 18"),
-    (np.r_[np.full(17, 0.1), -1.0], "theta_3 .index 17"),
-    (np.r_[np.nan, np.zeros(17)], "a_1 .index 0"),
-    (np.r_[np.zeros(3), 100.0, np.zeros(14)], "b_1 .index 3. = 100 is not smaller"),
+    (np.zeros(17), "vector of 33"),
+    (np.r_[np.full(32, 0.001), -1.0], "hp_3 .index 32"),
+    (np.r_[np.nan, np.zeros(32)], "R_1 .index 0"),
+    (tl.deviation(b_1=100.0), "b_1 .index 21. = 100 is not smaller"),
+    (tl.deviation(tilt_radial_2=math.radians(50)), "tilt_radial_2 .index 10. = 50 degrees"),
+    (tl.deviation(psi_1=2.0), "psi_1 .index 27. = 2 rad must be below pi/2"),
 ])
 def test_bad_tolerances_are_named(tol, match):
     with pytest.raises(InputError, match=match):
@@ -278,13 +290,12 @@ def test_other_bad_input():
     with pytest.raises(InputError, match="samples"):
         tl.monte_carlo(G_STAR, G_STAR.home, tol, samples=0)
     with pytest.raises(InputError, match="deviation contains NaN"):
-        tl.pose_error(G_STAR, G_STAR.home, np.r_[np.nan, np.zeros(17)])
+        tl.pose_error(G_STAR, G_STAR.home, np.r_[np.nan, np.zeros(32)])
     with pytest.raises(DeltaError, match="method"):
         tl.worst_case(G_STAR, G_STAR.home, tol, method="guess")
     with pytest.raises(InputError, match="exactly one"):
         tl.certified(G_STAR, tol)
-    q = np.zeros(18)
-    q[3:6] = [-79.0, 0, 0]  # a distal link far too short to close
+    q = tl.deviation(b_1=-79.0)  # a distal link far too short to close
     with pytest.raises(AssemblyError, match="b_1 = -79"):
         tl.pose_error(G_STAR, G_STAR.home, q)
     with pytest.raises(DeltaError, match="missed even with exact links"):
@@ -294,7 +305,7 @@ def test_other_bad_input():
 def test_built_joints_close_every_leg():
     rng = np.random.default_rng(5)
     q = np.concatenate([rng.uniform(-1, 1, 12), rng.uniform(-0.05, 0.05, 6)])
-    j = tl.built_joints(G_STAR, G_STAR.home + [3.0, -4.0, 5.0], q)
+    j = tl.built_joints(G_STAR, G_STAR.home + [3.0, -4.0, 5.0], tl.from_classic(q))
     np.testing.assert_allclose(np.linalg.norm(j["C"] - j["B"], axis=1), G_STAR.b + q[3:6], rtol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(j["B"] - j["A"], axis=1), G_STAR.a + q[0:3], rtol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(j["A"], axis=1), G_STAR.R + q[6:9], rtol=1e-12)
@@ -311,14 +322,20 @@ def test_kernel_errors_equal_the_numpy_path():
         g = random_geometry(rng)
         P = np.array([random_point(g, rng) for _ in range(7)])
         theta = ik(g, P)
-        q = np.concatenate([rng.uniform(-0.3, 0.3, (5, 12)), rng.uniform(-0.01, 0.01, (5, 6))], axis=1)
-        e, ok = tk.errors(tl._nominal(g), P, theta, q[None])
-        ref = tl.pose_error(g, P[:, None, :], q[None, :, :])
-        assert ok.all()
-        np.testing.assert_allclose(e, ref, rtol=0, atol=1e-9)
-    bad = np.zeros((1, 1, 18))
-    bad[0, 0, 3] = -79.0
-    e, ok = tk.errors(tl._nominal(G_STAR), G_STAR.home[None], ik(G_STAR, G_STAR.home)[None], bad)
+        q = np.stack([deviation_33(rng, 0.3, 0.01) for _ in range(5)])
+        ref_ = tl.reference(g)
+        cols = np.arange(33)
+        for homed in (False, True):
+            e, ok = tk.errors(ref_.base, ref_.trig, P, theta, q[None], cols, ref_.home, np.zeros(3), homed)
+            f = tl.homed_error if homed else tl.pose_error
+            ref = f(g, P[:, None, :], q[None, :, :])
+            assert ok.all()
+            np.testing.assert_allclose(e, ref, rtol=0, atol=1e-9)
+    ref_ = tl.reference(G_STAR)
+    bad = np.zeros((1, 1, 1))
+    bad[0, 0, 0] = -79.0
+    e, ok = tk.errors(ref_.base, ref_.trig, G_STAR.home[None], ik(G_STAR, G_STAR.home)[None], bad,
+                      np.array([tl.PARAMETERS.index("b_1")]), ref_.home, np.zeros(3), False)
     assert not ok.any() and np.isnan(e).all()
 
 
@@ -339,7 +356,7 @@ def test_both_backends_agree():
         for p in tl.QUANTILES:
             np.testing.assert_allclose(a.quantiles[p].array(), b.quantiles[p].array(), rtol=0, atol=1e-9)
     with pytest.raises(AssemblyError):
-        tl.monte_carlo(G_STAR, G_STAR.home, np.r_[np.zeros(3), np.full(3, 79.0), np.zeros(12)],
+        tl.monte_carlo(G_STAR, G_STAR.home, tl.deviation(b_1=79.0, b_2=79.0, b_3=79.0),
                        samples=50, backend="numba")
     with pytest.raises(DeltaError, match="backend"):
         tl.worst_case(G_STAR, G_STAR.home, tl.tolerance_vector(0.01), backend="gpu")

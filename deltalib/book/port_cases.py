@@ -24,8 +24,10 @@ Each case is a dict ``{"fn", "args", "expect" | "error", "meta"}``:
 The manufacturing-tolerance functions have no command-line twin of the same shape (the
 ``tolerance`` sub-command also runs Monte Carlo and the certified bound), so they are
 answered by :mod:`deltalib.tolerance` directly, in the command line's units: ``builtFk`` by
-:func:`deltalib.tolerance.built_fk` (the deviation q of ``PARAMETERS`` with its six angles
-in degrees; ``reference`` None for the larger z), ``tolerance`` by
+:func:`deltalib.tolerance.built_fk` (the port's short deviation of 18, a, b, R, r, phi,
+theta0 per leg with its six angles in degrees, placed in the robot's 33 parameters by
+:func:`deltalib.tolerance.from_classic`; ``reference`` None for the larger z),
+``tolerance`` by
 :func:`deltalib.tolerance.linear` and :func:`deltalib.tolerance.worst_case` with
 ``method="enumerate"`` (every vertex of the tolerance box: what the port computes) at one
 point, as ``{"linear": {dx, dy, dz, overall}, "worst_case": {...}, "vertices": 2^m}``.
@@ -125,8 +127,8 @@ def _built_fk(G: dict, theta_deg, deviation, reference) -> dict:
     """deltalib.tolerance.built_fk in the port's units (angles in degrees)."""
     g = Geometry(**G)
     q = np.asarray(deviation, float)
-    if q.shape == (_tol.N_PARAMETERS,):
-        q = np.concatenate([q[:12], np.radians(q[12:])])
+    if q.shape == (len(_tol.CLASSIC),):
+        q = _tol.from_classic(np.concatenate([q[:12], np.radians(q[12:])]))
     P = _tol.built_fk(g, np.radians(np.asarray(theta_deg, float)), q, reference=reference)
     return {"point": [float(v) for v in P]}
 

@@ -20,7 +20,6 @@ import argparse
 import math
 import sys
 import time
-from functools import partial
 
 import numpy as np
 from tqdm import tqdm
@@ -29,7 +28,6 @@ from .. import atlas as _atlas
 from .. import budget, casestudy
 from .. import interrupt as _interrupt
 from .. import objectives as _objectives
-from .. import tolerance as tl
 from ..accuracy import geometric_error
 from ..config import DesignConfig, load_config
 from ..design import design, level2
@@ -42,9 +40,10 @@ from .common import (MAX_GRID_AXIS, MAX_GRID_POINTS, CLIError, StageProgress, _f
                      output_error, positive_triple, triple, triple_interval, write_output)
 
 from . import robot as _robot_commands
+from . import tolerance as _tolerance_commands
 
 #: Modules of further commands, each with ``register(command)`` (see :func:`build_parser`).
-COMMAND_MODULES: tuple = (_robot_commands,)
+COMMAND_MODULES: tuple = (_robot_commands, _tolerance_commands)
 
 __all__ = ["main", "build_parser", "parse_args", "json_text", "write_output", "output_error",
            "CLIError", "StageProgress", "MAX_GRID_AXIS", "MAX_GRID_POINTS"]
@@ -139,62 +138,6 @@ def cmd_design(args):
     if res.rejected:
         lines.append(res.rejected_line())
     lines.append(f"seconds: {res.seconds:.1f}")
-    return out, "\n".join(lines)
-
-
-def cmd_tolerance(args):
-    """Manufacturing tolerances: the four estimators of the worst-case pose error."""
-    for name, v in (("--tol-length", args.tol_length), ("--tol-angle-deg", args.tol_angle_deg),
-                    ("--eps-deg", args.eps_deg)):
-        if v < 0:
-            raise CLIError(f"{name} must be non-negative, got {v:g}")
-    if args.tol_angle_deg >= 90 or args.eps_deg >= 90:
-        raise CLIError("--tol-angle-deg and --eps-deg must be below 90 degrees")
-    if args.samples < 1:
-        raise CLIError(f"--samples must be a positive integer, got {args.samples}")
-    if args.seed < 0:
-        raise CLIError(f"--seed must be a non-negative integer, got {args.seed}")
-    if args.max_boxes < 1:
-        raise CLIError(f"--max-boxes must be a positive integer, got {args.max_boxes}")
-    if args.point is not None and (args.center is not None or args.grid is not None):
-        raise CLIError("--center and --grid go with --box, not with --point")
-    g = geometry_of(args)
-    tol = tl.tolerance_vector(args.tol_length, math.radians(args.tol_angle_deg), math.radians(args.eps_deg))
-    grid = tuple(args.grid) if args.grid is not None else tl.DEFAULT_GRID
-    progress = StageProgress() if (args.box is not None and (args.progress or not args.json)) else None
-    try:
-        res = tl.workspace_estimates(g, tol, point=args.point, box=args.box, center=args.center, grid=grid,
-                                     samples=args.samples, seed=args.seed, distribution=args.distribution,
-                                     max_boxes=args.max_boxes,
-                                     progress=None if progress is None else partial(progress, "certified"))
-    finally:
-        if progress is not None:
-            progress.close()
-    mc, cert = res["monte_carlo"], res["certified"]
-    out = {"linear": res["linear"].as_dict(), "worst_case": res["worst_case"].as_dict(),
-           "monte_carlo": {**mc.estimate.as_dict(), "samples": mc.samples,
-                           "quantiles": {str(p): q.as_dict() for p, q in mc.quantiles.items()}},
-           "certified": {**cert.upper.as_dict(), "lower": cert.lower.as_dict(),
-                         "converged": cert.converged, "n_boxes": cert.n_boxes}}
-    where = (f"point {', '.join(_fmt(v) for v in args.point)}" if args.point is not None else
-             f"box {', '.join(_fmt(v) for v in args.box)} ({'x'.join(str(k) for k in grid)} grid)")
-    lines = [f"largest errors over the tolerance box at the {where}:",
-             f"{'estimator':<22} {'dx':>11} {'dy':>11} {'dz':>11} {'overall':>11}"]
-    rows = [("linear (first order)", out["linear"]), ("worst case", out["worst_case"]),
-            (f"Monte Carlo max ({mc.samples})", out["monte_carlo"])]
-    rows += [(f"Monte Carlo q{p}", out["monte_carlo"]["quantiles"][p]) for p in out["monte_carlo"]["quantiles"]]
-    rows.append(("certified bound", out["certified"]))
-    for label, d in rows:
-        lines.append(f"{label:<22} " + " ".join(f"{d[k]:11.6g}" for k in ("dx", "dy", "dz", "overall")))
-    if args.box is not None and not cert.converged:
-        lines.append(f"(certified: the bound over the whole box after {cert.n_boxes} sub-boxes; "
-                     "raise --max-boxes to tighten it)")
-    if args.accuracy is not None:
-        allow = tl.allowable_length(g, args.accuracy, points=args.point, box=args.box, center=args.center,
-                                    grid=grid, tol_angle_rad=math.radians(args.tol_angle_deg),
-                                    eps_rad=math.radians(args.eps_deg))
-        out["allowable"] = {"tol_length": allow.tol_length, "axis": allow.axis}
-        lines.append(f"allowable length tolerance T_d = {_fmt(allow.tol_length)} (set by the {allow.axis} axis)")
     return out, "\n".join(lines)
 
 
@@ -342,30 +285,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="keep what is finished in FILE (Level 1's last generation, then each Pareto "
                    "member), written atomically; re-running the same command resumes from it and "
                    "gives the same result; a FILE written for another config is refused")
-    p = command("tolerance", cmd_tolerance, "manufacturing tolerances: largest pose errors of a robot "
-                "built within +/- T on its links and +/- A on its joint placements (first order, "
-                "worst case, Monte Carlo, certified bound)")
-    add_memory_limit(p)
-    add_geometry(p)
-    where = p.add_mutually_exclusive_group(required=True)
-    where.add_argument("--point", type=triple, metavar="X,Y,Z")
-    where.add_argument("--box", type=positive_triple, metavar="LX,LY,LZ", help="edge lengths of W_P")
-    p.add_argument("--center", type=triple, metavar="X,Y,Z", help="box centre (default: home position)")
-    p.add_argument("--grid", type=int_triple, metavar="NX,NY,NZ", help="grid points of the box (default 11,11,9)")
-    p.add_argument("--tol-length", type=number, required=True, metavar="T", help="tolerance of the 12 lengths")
-    p.add_argument("--tol-angle-deg", type=number, default=0.0, metavar="A",
-                   help="tolerance of the base-joint placement angles, degrees (default 0)")
-    p.add_argument("--eps-deg", type=number, default=0.0, metavar="E", help="actuator error, degrees (default 0)")
-    p.add_argument("--samples", type=int, default=1000, metavar="N", help="Monte Carlo samples (default 1000)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="Monte Carlo seed (default 0)")
-    p.add_argument("--distribution", choices=("uniform", "normal"), default="uniform",
-                   help="of the deviations: uniform, or normal with sigma = tolerance / 3 truncated")
-    p.add_argument("--accuracy", type=positive_triple, metavar="DX,DY,DZ",
-                   help="targets: also print the allowable length tolerance T_d")
-    p.add_argument("--max-boxes", type=int, default=200, metavar="N",
-                   help="sub-boxes of the certified bound over a box (default 200)")
-    p.add_argument("--progress", action="store_true",
-                   help="report the certified bound's progress on stderr also with --json")
     p = command("atlas", cmd_atlas, "the design atlas: the cascade for every box x accuracy targets x "
                 "seed of the config's [atlas] section, on dask.distributed (a local cluster, or --scheduler)")
     p.add_argument("--config", metavar="FILE", required=True,

@@ -1,18 +1,30 @@
 """Compiled kernels (numba) of the manufacturing-tolerance model, :mod:`deltalib.tolerance`.
 
-The per-point arithmetic of the built robot -- the sphere centres of eq. (tolerance
-chapter) S_i = (R_i + a_i cos theta_i) e_i + a_i sin theta_i z - r_i E_i, the intersection
-of three spheres of unequal radii on the commanded point's side of the plane of the
-centres, and the pose error e = P_built - P -- written once per point and deviation, with
-the loops over points run in parallel.  The numpy functions of :mod:`deltalib.tolerance`
-stay the reference; the tests hold the two to 1e-9.
+A robot built within its tolerances is the reference robot's 33 parameters (the order of
+:data:`deltalib.robot.NAMES`, ``base``) plus a deviation.  Per point and deviation the
+kernels build the built robot's leg table (the form of :mod:`deltalib.kernels.robot`:
+D = A - c, u, axis, w, a, b, cos theta0, sin theta0) from ``base``, the reference's
+cosines and sines ``trig`` (3 legs x 10: phi, phi + tilt_vertical, tilt_radial, psi,
+theta0) turned by the deviation's angles, then intersect the three spheres with
+:func:`deltalib.kernels.robot.meet` at the true arm angles
+(:func:`deltalib.kernels.robot.true_angle` of the commanded ones) and take the
+intersection on the commanded point's side of the plane of the centres.  The numpy
+functions of :mod:`deltalib.tolerance` stay the reference; the tests hold the two to 1e-9.
 
-* :func:`errors` -- e for every point and every deviation vector, (n, K, 3), and a mask.
+A deviation enters as its non-zero columns: ``Q[..., c]`` is the deviation of parameter
+``cols[c]`` (every other parameter is as the reference's).
+
+* :func:`errors` -- e for every point and deviation, (n, K, 3), and a mask;
+* :func:`gradient` -- at one deviation per point, an objective (|e_x|, |e_y|, |e_z| or
+  |e|) and its gradient in the deviation's columns, from the built robot's leg factors;
 * :func:`mc_reduce` -- the Monte Carlo reduction in the kernel: per point, the largest
   |e_x|, |e_y|, |e_z|, |e| over K deviations and their quantiles (numpy's default
   "linear" definition), without storing the n x K errors.
 
-Imports only numpy, math and the kernels' numba decorators (:mod:`.jit`), as every kernel.
+With ``homed`` the error is that after homing, e(P, q) - e(H, q), H the home point
+commanded with the angles ``thH``.
+
+Imports only numpy, math and its siblings, as every kernel.
 """
 
 import math
@@ -20,109 +32,283 @@ import math
 import numpy as np
 
 from .jit import inline, jit, pjit, prange
+from .robot import NL, meet, true_angle
 
-__all__ = ["errors", "mc_reduce"]
+__all__ = ["errors", "gradient", "mc_reduce", "NQ"]
 
-_S3 = math.sqrt(3.0) / 2.0
-#: Nominal leg directions E_i (exactly as deltalib.geometry.E) and their perpendiculars.
-_EX = np.array([1.0, -0.5, -0.5])
-_EY = np.array([0.0, _S3, -_S3])
+#: Entries of a deviation vector (11 parameters x 3 legs, parameter-major).
+NQ = 33
+#: Columns of the derivative pieces: R, cos phi, sin phi, r, cos psi, sin psi, cos and sin
+#: of tilt_radial.
+NX = 8
 
 
 @inline
-def _centre(nominal, i, ct, st, Q, k, trig, kt):
-    """Sphere centre S_i (x, y, z) and radius b_i of built leg i.  ``ct``, ``st``: cos and
-    sin of the commanded angle theta_i; the deviation is the row ``Q[k]`` (18,) and
-    ``trig[kt]`` (12,) holds its cos dphi_1..3, sin dphi_1..3, cos dtheta_1..3,
-    sin dtheta_1..3 (rows, not views: no reference counting in the inner loop)."""
-    a = nominal[0] + Q[k, i]
-    b = nominal[1] + Q[k, 3 + i]
-    R = nominal[2] + Q[k, 6 + i]
-    r = nominal[3] + Q[k, 9 + i]
-    c, s = trig[kt, i], trig[kt, 3 + i]
-    Ex, Ey = _EX[i], _EY[i]
-    ex = c * Ex - s * Ey
-    ey = c * Ey + s * Ex
-    cd, sd = trig[kt, 6 + i], trig[kt, 9 + i]
-    cth = ct * cd - st * sd          # cos(theta_i + dtheta_i)
-    sth = st * cd + ct * sd          # sin(theta_i + dtheta_i)
-    radial = R + a * cth
-    return radial * ex - r * Ex, radial * ey - r * Ey, a * sth, b
+def _rot(c, s, d):
+    """cos and sin of (angle + d) from the angle's cosine c and sine s (exact for d = 0)."""
+    if d == 0.0:
+        return c, s
+    cd = math.cos(d)
+    sd = math.sin(d)
+    return c * cd - s * sd, s * cd + c * sd
 
 
 @jit
-def _trig(Q, k, trig, kt):
+def _table(base, trig, dev, L, X):
+    """The leg table L (3, NL) and the derivative pieces X (3, NX) of the robot base + dev."""
     for i in range(3):
-        trig[kt, i] = math.cos(Q[k, 12 + i])
-        trig[kt, 3 + i] = math.sin(Q[k, 12 + i])
-        trig[kt, 6 + i] = math.cos(Q[k, 15 + i])
-        trig[kt, 9 + i] = math.sin(Q[k, 15 + i])
+        R = base[i] + dev[i]
+        h = base[6 + i] + dev[6 + i]
+        a = base[15 + i] + dev[15 + i]
+        b = base[21 + i] + dev[21 + i]
+        r = base[24 + i] + dev[24 + i]
+        hp = base[30 + i] + dev[30 + i]
+        dphi = dev[3 + i]
+        cp, sp = _rot(trig[i, 0], trig[i, 1], dphi)
+        cu, su = _rot(trig[i, 2], trig[i, 3], dphi + dev[12 + i])
+        ct, st = _rot(trig[i, 4], trig[i, 5], dev[9 + i])
+        cq, sq = _rot(trig[i, 6], trig[i, 7], dev[27 + i])
+        c0, s0 = _rot(trig[i, 8], trig[i, 9], dev[18 + i])
+        L[i, 0] = R * cp - r * cq
+        L[i, 1] = R * sp - r * sq
+        L[i, 2] = h - hp
+        L[i, 3] = cu
+        L[i, 4] = su
+        L[i, 5] = 0.0
+        L[i, 6] = -ct * su
+        L[i, 7] = ct * cu
+        L[i, 8] = st
+        L[i, 9] = st * su
+        L[i, 10] = -st * cu
+        L[i, 11] = ct
+        L[i, 12] = a
+        L[i, 13] = b
+        L[i, 14] = c0
+        L[i, 15] = s0
+        X[i, 0] = R
+        X[i, 1] = cp
+        X[i, 2] = sp
+        X[i, 3] = r
+        X[i, 4] = cq
+        X[i, 5] = sq
+        X[i, 6] = ct
+        X[i, 7] = st
 
 
-@jit
-def _error_one(nominal, px, py, pz, ct, st, Q, k, trig, kt, out):
-    """Pose error of one built robot at one commanded point; returns False where the
-    built legs cannot close.  ``ct``, ``st`` (3,): cos and sin of the nominal IK angles;
-    ``Q[k]`` (18,): the deviations, ``trig[kt]`` their cosines and sines (:func:`_trig`)."""
-    x0, y0, z0, b0 = _centre(nominal, 0, ct[0], st[0], Q, k, trig, kt)
-    x1, y1, z1, b1 = _centre(nominal, 1, ct[1], st[1], Q, k, trig, kt)
-    x2, y2, z2, b2 = _centre(nominal, 2, ct[2], st[2], Q, k, trig, kt)
-    n2x, n2y, n2z = x1 - x0, y1 - y0, z1 - z0
-    n3x, n3y, n3z = x2 - x0, y2 - y0, z2 - z0
-    dx = n2y * n3z - n2z * n3y
-    dy = n2z * n3x - n2x * n3z
-    dz = n2x * n3y - n2y * n3x
-    dd = dx * dx + dy * dy + dz * dz
-    b1sq = b0 * b0
-    c2 = 0.5 * (n2x * n2x + n2y * n2y + n2z * n2z + b1sq - b1 * b1)
-    c3 = 0.5 * (n3x * n3x + n3y * n3y + n3z * n3z + b1sq - b2 * b2)
-    ax = n3y * dz - n3z * dy           # n3 x d
-    ay = n3z * dx - n3x * dz
-    az = n3x * dy - n3y * dx
-    bx = dy * n2z - dz * n2y           # d x n2
-    by = dz * n2x - dx * n2z
-    bz = dx * n2y - dy * n2x
-    scale = max(abs(x0), abs(y0), abs(z0), abs(x1), abs(y1), abs(z1), abs(x2), abs(y2), abs(z2))
-    scale = scale**4 + 1e-300
-    if not dd > 1e-24 * scale:
+@inline
+def _scatter(Q, p, k, cols, dev):
+    for j in range(NQ):
+        dev[j] = 0.0
+    for c in range(cols.shape[0]):
+        dev[cols[c]] = Q[p, k, c]
+
+
+@inline
+def _pose(L, px, py, pz, ct, st, out):
+    """The built pose for commanded angles (cos, sin per leg ct, st (3,)) on the side of
+    (px, py, pz): out (3,); False where the legs cannot close."""
+    ca, sa = true_angle(ct[0], st[0], L, 0)
+    cb, sb = true_angle(ct[1], st[1], L, 1)
+    cc, sc = true_angle(ct[2], st[2], L, 2)
+    code, mx, my, mz, ex, ey, ez = meet(ca, sa, cb, sb, cc, sc, L)
+    if code != 0.0:
         return False
-    Qx = (c2 * ax + c3 * bx) / dd
-    Qy = (c2 * ay + c3 * by) / dd
-    Qz = (c2 * az + c3 * bz) / dd
-    h2 = (b1sq - (Qx * Qx + Qy * Qy + Qz * Qz)) / dd
-    if not h2 >= 0.0:
+    side = (px - mx) * ex + (py - my) * ey + (pz - mz) * ez
+    if side >= 0.0:
+        out[0] = mx + ex
+        out[1] = my + ey
+        out[2] = mz + ez
+    else:
+        out[0] = mx - ex
+        out[1] = my - ey
+        out[2] = mz - ez
+    return True
+
+
+@inline
+def _error(L, P, p, ct, st, H, hct, hst, homed, out, tmp):
+    """e (out, 3) of the built robot L commanded to P[p] (angles' cos ct, sin st), or, with
+    ``homed``, e(P) - e(H); False where the legs cannot close."""
+    if not _pose(L, P[p, 0], P[p, 1], P[p, 2], ct, st, out):
         return False
-    side = (px - x0 - Qx) * dx + (py - y0 - Qy) * dy + (pz - z0 - Qz) * dz
-    t = math.sqrt(h2) if side >= 0.0 else -math.sqrt(h2)
-    out[0] = x0 + Qx + t * dx - px
-    out[1] = y0 + Qy + t * dy - py
-    out[2] = z0 + Qz + t * dz - pz
+    out[0] -= P[p, 0]
+    out[1] -= P[p, 1]
+    out[2] -= P[p, 2]
+    if homed:
+        if not _pose(L, H[0], H[1], H[2], hct, hst, tmp):
+            return False
+        out[0] -= tmp[0] - H[0]
+        out[1] -= tmp[1] - H[1]
+        out[2] -= tmp[2] - H[2]
     return True
 
 
 @pjit
-def errors(nominal, P, theta, Q):
-    """e (n, K, 3) and ok (n, K) for points P (n, 3), nominal angles theta (n, 3) and
-    deviations Q (n, K, 18) or (1, K, 18) (the same K deviations at every point)."""
+def errors(base, trig, P, theta, Q, cols, H, thH, homed):
+    """e (n, K, 3) and ok (n, K) for points P (n, 3), commanded angles theta (n, 3) and
+    deviations Q (n, K, m) or (1, K, m) in the columns ``cols`` (m,) (the same K deviations
+    at every point); ``homed``: e(P) - e(H) with H (3,) commanded with thH (3,)."""
     n = P.shape[0]
     K = Q.shape[1]
     stride = 0 if Q.shape[0] == 1 else 1
     e = np.full((n, K, 3), np.nan)
     ok = np.zeros((n, K), dtype=np.bool_)
+    hct = np.cos(thH)
+    hst = np.sin(thH)
     for p in prange(n):
         out = np.empty(3)
-        trig = np.empty((1, 12))
+        tmp = np.empty(3)
+        dev = np.empty(NQ)
+        L = np.empty((3, NL))
+        X = np.empty((3, NX))
         ct = np.cos(theta[p])
         st = np.sin(theta[p])
-        Qp = Q[np.int64(p) * stride]
+        row = np.int64(p) * stride
         for k in range(K):
-            _trig(Qp, k, trig, 0)
-            if _error_one(nominal, P[p, 0], P[p, 1], P[p, 2], ct, st, Qp, k, trig, 0, out):
+            _scatter(Q, row, k, cols, dev)
+            _table(base, trig, dev, L, X)
+            if _error(L, P, p, ct, st, H, hct, hst, homed, out, tmp):
                 e[p, k, 0] = out[0]
                 e[p, k, 1] = out[1]
                 e[p, k, 2] = out[2]
                 ok[p, k] = True
     return e, ok
+
+
+@inline
+def _leg_k(kind, i, nx, ny, nz, L, X, cs, sn):
+    """Leg factor k = n_i . dS_i / dq of parameter ``kind`` (deltalib.robot.PARAMETERS
+    order) of leg i at the unit rod n and the true angle's cos cs, sin sn."""
+    if kind == 7:  # b
+        return 1.0
+    if kind == 2:  # h
+        return nz
+    if kind == 10:  # hp
+        return -nz
+    a = L[i, 12]
+    cu, su = L[i, 3], L[i, 4]
+    nu = nx * cu + ny * su
+    nw = nx * L[i, 9] + ny * L[i, 10] + nz * L[i, 11]
+    if kind == 5:  # a
+        return cs * nu + sn * nw
+    if kind == 6:  # theta0
+        return a * (-sn * nu + cs * nw)
+    R, cp, sp = X[i, 0], X[i, 1], X[i, 2]
+    r, cq, sq = X[i, 3], X[i, 4], X[i, 5]
+    ct, st = X[i, 6], X[i, 7]
+    nf = -nx * su + ny * cu
+    if kind == 0:  # R
+        return nx * cp + ny * sp
+    if kind == 8:  # r
+        return -(nx * cq + ny * sq)
+    if kind == 9:  # psi
+        return -r * (-nx * sq + ny * cq)
+    if kind == 3:  # tilt_radial
+        return a * sn * (-st * nz - ct * nf)
+    turn = a * (cs * nf + sn * st * nu)
+    if kind == 4:  # tilt_vertical
+        return turn
+    return R * (-nx * sp + ny * cp) + turn  # phi
+
+
+@inline
+def _factors(L, x, y, z, ct, st, Nn, C, cs3, sn3):
+    """Unit rods Nn (3, 3) at the pose (x, y, z), the adjugate columns C (3 legs, 3) of
+    Jp, the true angles' cos and sin (cs3, sn3); returns det Jp."""
+    for i in range(3):
+        c, s = true_angle(ct[i], st[i], L, i)
+        cs3[i] = c
+        sn3[i] = s
+        a, ib = L[i, 12], 1.0 / L[i, 13]
+        Nn[i, 0] = (x - L[i, 0] - a * (c * L[i, 3] + s * L[i, 9])) * ib
+        Nn[i, 1] = (y - L[i, 1] - a * (c * L[i, 4] + s * L[i, 10])) * ib
+        Nn[i, 2] = (z - L[i, 2] - a * (c * L[i, 5] + s * L[i, 11])) * ib
+    for i in range(3):
+        j, k = (i + 1) % 3, (i + 2) % 3
+        C[i, 0] = Nn[j, 1] * Nn[k, 2] - Nn[j, 2] * Nn[k, 1]
+        C[i, 1] = Nn[j, 2] * Nn[k, 0] - Nn[j, 0] * Nn[k, 2]
+        C[i, 2] = Nn[j, 0] * Nn[k, 1] - Nn[j, 1] * Nn[k, 0]
+    return Nn[0, 0] * C[0, 0] + Nn[0, 1] * C[0, 1] + Nn[0, 2] * C[0, 2]
+
+
+@pjit
+def gradient(base, trig, P, theta, Q, cols, obj, H, thH, homed):
+    """At the deviation Q[p, 0] (m columns ``cols``) of each point P[p] (commanded with
+    theta[p]): the objective ``obj[p]`` (0, 1, 2: |e_x|, |e_y|, |e_z|; 3: |e|) in f (n,)
+    and its gradient in the m columns in G (n, m), the built robot's first-order
+    sensitivity (:func:`deltalib.tolerance.built_factors`); ok (n,) False where the legs
+    cannot close or the pose is singular (f, G NaN).  ``homed`` as in :func:`errors`."""
+    n = P.shape[0]
+    m = cols.shape[0]
+    f = np.full(n, np.nan)
+    G = np.full((n, m), np.nan)
+    ok = np.zeros(n, dtype=np.bool_)
+    hct = np.cos(thH)
+    hst = np.sin(thH)
+    for p in prange(n):
+        dev = np.empty(NQ)
+        L = np.empty((3, NL))
+        X = np.empty((3, NX))
+        out = np.empty(3)
+        pb = np.empty(3)
+        hb = np.empty(3)
+        Nn = np.empty((3, 3))
+        C = np.empty((3, 3))
+        CH = np.empty((3, 3))
+        NH = np.empty((3, 3))
+        cs3 = np.empty(3)
+        sn3 = np.empty(3)
+        hs3 = np.empty(3)
+        hn3 = np.empty(3)
+        ct = np.cos(theta[p])
+        st = np.sin(theta[p])
+        _scatter(Q, p, 0, cols, dev)
+        _table(base, trig, dev, L, X)
+        if not _pose(L, P[p, 0], P[p, 1], P[p, 2], ct, st, pb):
+            continue
+        det = _factors(L, pb[0], pb[1], pb[2], ct, st, Nn, C, cs3, sn3)
+        if not abs(det) > 1e-9:
+            continue
+        out[0] = pb[0] - P[p, 0]
+        out[1] = pb[1] - P[p, 1]
+        out[2] = pb[2] - P[p, 2]
+        detH = 1.0
+        if homed:
+            if not _pose(L, H[0], H[1], H[2], hct, hst, hb):
+                continue
+            detH = _factors(L, hb[0], hb[1], hb[2], hct, hst, NH, CH, hs3, hn3)
+            if not abs(detH) > 1e-9:
+                continue
+            out[0] -= hb[0] - H[0]
+            out[1] -= hb[1] - H[1]
+            out[2] -= hb[2] - H[2]
+        o = obj[p]
+        wx, wy, wz = 0.0, 0.0, 0.0
+        if o == 3:
+            val = math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2])
+            if val > 0.0:
+                wx, wy, wz = out[0] / val, out[1] / val, out[2] / val
+        else:
+            val = abs(out[o])
+            sg = 1.0 if out[o] >= 0.0 else -1.0
+            if o == 0:
+                wx = sg
+            elif o == 1:
+                wy = sg
+            else:
+                wz = sg
+        f[p] = val
+        for c in range(m):
+            j = cols[c]
+            kind, i = j // 3, j % 3
+            k = _leg_k(kind, i, Nn[i, 0], Nn[i, 1], Nn[i, 2], L, X, cs3[i], sn3[i])
+            g = (wx * C[i, 0] + wy * C[i, 1] + wz * C[i, 2]) / det * k
+            if homed:
+                kh = _leg_k(kind, i, NH[i, 0], NH[i, 1], NH[i, 2], L, X, hs3[i], hn3[i])
+                g -= (wx * CH[i, 0] + wy * CH[i, 1] + wz * CH[i, 2]) / detH * kh
+            G[p, c] = g
+        ok[p] = True
+    return f, G, ok
 
 
 @jit
@@ -171,33 +357,62 @@ def _quantiles(v, qs, res, row):
 
 
 @pjit
-def mc_reduce(nominal, P, theta, Q, qs):
-    """Per point: the largest |e_x|, |e_y|, |e_z|, |e| over the K deviations Q (K, 18)
-    (mx, (n, 4)), their quantiles qs (quant, (len(qs), n, 4)), and ok (n,): False where
-    some built robot cannot close at that point (its values are then NaN)."""
+def _tables(base, trig, Q, cols, H, thH, homed, T, EH, okH):
+    """The leg tables T (K, 3, NL) of the K deviations Q (1, K, m), and with ``homed``
+    their errors at home EH (K, 3) (okH False where a robot cannot close there)."""
+    K = Q.shape[1]
+    hct = np.cos(thH)
+    hst = np.sin(thH)
+    for k in prange(K):
+        dev = np.empty(NQ)
+        X = np.empty((3, NX))
+        L = np.empty((3, NL))
+        hb = np.empty(3)
+        _scatter(Q, 0, k, cols, dev)
+        _table(base, trig, dev, L, X)
+        for i in range(3):
+            for c in range(NL):
+                T[k, i, c] = L[i, c]
+        okH[k] = True
+        if homed:
+            if _pose(L, H[0], H[1], H[2], hct, hst, hb):
+                EH[k, 0] = hb[0] - H[0]
+                EH[k, 1] = hb[1] - H[1]
+                EH[k, 2] = hb[2] - H[2]
+            else:
+                okH[k] = False
+
+
+@pjit
+def _reduce(T, EH, homed, P, theta, qs, mx, quant, ok):
     n = P.shape[0]
-    K = Q.shape[0]
+    K = T.shape[0]
     nq = qs.shape[0]
-    mx = np.full((n, 4), np.nan)
-    quant = np.full((nq, n, 4), np.nan)
-    ok = np.ones(n, dtype=np.bool_)
-    trig = np.empty((K, 12))                 # the deviations' cosines and sines, once
-    for k in range(K):
-        _trig(Q, k, trig, k)
     for p in prange(n):
         out = np.empty(3)
+        L = np.empty((3, NL))
         vals = np.empty((4, K))
         ct = np.cos(theta[p])
         st = np.sin(theta[p])
         good = True
         for k in range(K):
-            if not _error_one(nominal, P[p, 0], P[p, 1], P[p, 2], ct, st, Q, k, trig, k, out):
+            for i in range(3):  # a copy, not a view: no reference counting in the loop
+                for c in range(NL):
+                    L[i, c] = T[k, i, c]
+            if not _pose(L, P[p, 0], P[p, 1], P[p, 2], ct, st, out):
                 good = False
                 break
-            vals[0, k] = abs(out[0])
-            vals[1, k] = abs(out[1])
-            vals[2, k] = abs(out[2])
-            vals[3, k] = math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2])
+            ex = out[0] - P[p, 0]
+            ey = out[1] - P[p, 1]
+            ez = out[2] - P[p, 2]
+            if homed:
+                ex -= EH[k, 0]
+                ey -= EH[k, 1]
+                ez -= EH[k, 2]
+            vals[0, k] = abs(ex)
+            vals[1, k] = abs(ey)
+            vals[2, k] = abs(ez)
+            vals[3, k] = math.sqrt(ex * ex + ey * ey + ez * ez)
         if not good:
             ok[p] = False
             continue
@@ -208,4 +423,23 @@ def mc_reduce(nominal, P, theta, Q, qs):
         for j in range(nq):
             for o in range(4):
                 quant[j, p, o] = res[j, o]
+
+
+def mc_reduce(base, trig, P, theta, Q, cols, H, thH, homed, qs):
+    """Per point: the largest |e_x|, |e_y|, |e_z|, |e| over the K deviations Q (1, K, m)
+    (mx, (n, 4)), their quantiles qs (quant, (len(qs), n, 4)), and ok (n,): False where
+    some built robot cannot close at that point or at home (its values are then NaN)."""
+    K = Q.shape[1]
+    n = P.shape[0]
+    T = np.empty((K, 3, NL))
+    EH = np.zeros((K, 3))
+    okH = np.ones(K, dtype=np.bool_)
+    _tables(base, trig, Q, cols, H, thH, homed, T, EH, okH)
+    mx = np.full((n, 4), np.nan)
+    quant = np.full((len(qs), n, 4), np.nan)
+    ok = np.ones(n, dtype=np.bool_)
+    if not okH.all():
+        ok[:] = False
+        return mx, quant, ok
+    _reduce(T, EH, homed, P, theta, qs, mx, quant, ok)
     return mx, quant, ok
