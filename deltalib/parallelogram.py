@@ -36,8 +36,8 @@ from .errors import DeltaError, InputError
 from .geometry import as_angles, as_points
 from .robot import Robot
 
-__all__ = ["Parallelogram", "RodPose", "PoseErrors", "ParallelogramError", "ideal", "pose",
-           "pose_errors", "rotation_angles", "MAX_ITER"]
+__all__ = ["Parallelogram", "RodPose", "PoseErrors", "RodStudy", "ParallelogramError", "ideal", "pose",
+           "pose_errors", "rod_tolerances", "rotation_angles", "MAX_ITER"]
 
 #: Newton steps before :func:`pose` gives up.
 MAX_ITER = 40
@@ -245,3 +245,34 @@ def pose_errors(par: Parallelogram, points, rods=0.0, elbow=0.0, platform=0.0) -
     ideal_P = _mean_fk(par.robot, np.broadcast_to(theta, batch + (3,)),
                        np.broadcast_to(built.rods, batch + (3, 2)).mean(axis=-1))
     return PoseErrors(rp.P - P0, ideal_P - P0, rp.tilt, rp.yaw, rp.rotation)
+
+
+class RodStudy(NamedTuple):
+    """Result of :func:`rod_tolerances`, per point (n,): the largest |e| of the rod-by-rod
+    model (``rod``) and of the ideal-parallelogram model (``ideal``), the largest e_x of
+    each (``rod_x``, ``ideal_x``) and the largest platform tilt (``tilt``, radians), over
+    the vertices of the rods' tolerance box."""
+
+    rod: np.ndarray
+    ideal: np.ndarray
+    rod_x: np.ndarray
+    ideal_x: np.ndarray
+    tilt: np.ndarray
+
+
+def rod_tolerances(par: Parallelogram, points, tol: float, mismatch: float) -> RodStudy:
+    """The rods of leg i built as b_i + d_i - m_i / 2 and b_i + d_i + m_i / 2, with
+    |d_i| <= ``tol`` (the pair's common deviation, which the ideal-parallelogram model
+    sees as a change of b_i) and |m_i| <= ``mismatch`` (their difference, which only the
+    rod-by-rod model sees): the errors of both models at ``points`` (n, 3) over the 2^6
+    vertices of that box (:class:`RodStudy`; a search over vertices, not a bound)."""
+    P = as_points(points).reshape(-1, 3)
+    if not (np.isfinite(tol) and np.isfinite(mismatch) and tol >= 0 and mismatch >= 0):
+        raise InputError(f"rod tolerance and mismatch must be finite and non-negative, got {tol!r}, {mismatch!r}")
+    signs = np.array([[s0, s1, s2] for s0 in (1.0, -1.0) for s1 in (1.0, -1.0) for s2 in (1.0, -1.0)])
+    d = signs[:, None, :] * tol                                            # (8, 1, 3)
+    m = signs[None, :, :] * mismatch                                       # (1, 8, 3)
+    rods = np.stack([d - m / 2, d + m / 2], axis=-1).reshape(64, 3, 2)
+    e = pose_errors(par, P[:, None, :], rods=rods[None])
+    return RodStudy(np.linalg.norm(e.rod, axis=-1).max(axis=1), np.linalg.norm(e.ideal, axis=-1).max(axis=1),
+                    np.abs(e.rod[..., 0]).max(axis=1), np.abs(e.ideal[..., 0]).max(axis=1), e.tilt.max(axis=1))

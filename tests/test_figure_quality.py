@@ -75,6 +75,12 @@ def all_figures():
         "paving_3d": figures.paving_3d(paving),
         "certified_leaves": figures.certified_leaves(cert, targets=[0.1, 0.1, 0.1]),
         "cost_bars": figures.cost_bars(["a", "b"], [0.01, 20.0], ["1 box", "2 boxes"]),
+        "tolerance_budget": figures.tolerance_budget({"length": (0.6, 0.5, 0.5), "height": (0.4, 0.5, 0.5)},
+                                                     tolerances={"length": "0.1 mm"}),
+        "parallelogram_study": figures.parallelogram_study([0.0, 0.5, 1.0], {"s = 5": [1.0, 2.0, 3.0],
+                                                                             "s = 10": [1.0, 1.5, 2.0]},
+                                                           {"s = 5": [0.0, 0.2, 0.4], "s = 10": [0.0, 0.1, 0.2]},
+                                                           threshold=1.1),
     }
 
 

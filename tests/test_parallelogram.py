@@ -116,3 +116,16 @@ def test_a_pose_that_does_not_assemble_is_refused():
         pg.pose(par.deviated(rods=-0.7 * G_STAR.b), np.zeros(3))
     with pytest.raises(ValueError, match="spacing must be positive"):
         pg.ideal(G_STAR, 0.0)
+
+
+def test_rod_tolerances_without_mismatch_are_the_ideal_model():
+    """Matched pairs (no mismatch) are ideal parallelograms: both models agree and nothing
+    tilts; a mismatch tilts the platform by about mismatch / spacing."""
+    par = pg.ideal(G_STAR, 5.0)
+    P = G_STAR.home + np.array([[0.0, 0.0, 0.0], [10.0, -10.0, 8.0]])
+    s = pg.rod_tolerances(par, P, 0.01, 0.0)
+    np.testing.assert_allclose(s.rod, s.ideal, rtol=1e-9)
+    assert np.max(s.tilt) < 1e-12
+    s = pg.rod_tolerances(par, P, 0.0, 0.01)
+    assert np.max(s.ideal) < 1e-12 and np.min(s.rod) > 1e-4
+    assert 0.3 < float(np.max(s.tilt)) / (0.01 / 5.0) < 3.0

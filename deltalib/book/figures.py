@@ -58,6 +58,8 @@ __all__ = [
     "paving_3d",
     "certified_leaves",
     "cost_bars",
+    "tolerance_budget",
+    "parallelogram_study",
 ]
 
 _COUNTER = _itertools.count(1)
@@ -1070,3 +1072,51 @@ def cost_bars(labels, seconds, work, *, title=None):
     fig.update_layout(title=title or "Wall time, same design, same machine, one run",
                       yaxis=dict(type="log", title="seconds", range=rng), height=480)
     return _card(fig, margin=dict(t=70, b=90))
+
+
+#: Line colours of the figures with several series (plotly's default sequence).
+_PALETTE = ("#636efa", "#ef553b", "#00cc96", "#ab63fa", "#ffa15a")
+#: Axis labels of the tolerance classes (deltalib.tolerance.CLASSES) in the book's figures.
+_CLASS_LABELS = {"length": "lengths a, b, R, r", "angle": "base angles phi", "eps": "actuators theta0",
+                 "height": "heights h, hp", "tilt": "axis tilts", "platform_angle": "platform angles psi"}
+
+
+def tolerance_budget(shares, *, tolerances=None, title=None):
+    """Each parameter class's share (%) of the first-order error along x, y and z at the
+    point of W_P where that axis's worst case is largest: grouped bars, one group per
+    class (``shares`` {class: (sx, sy, sz)}, fractions; ``tolerances`` {class: text}
+    for the axis labels)."""
+    names = list(shares)
+    labels = [_CLASS_LABELS.get(c, c) + (f" ({tolerances[c]})" if tolerances and c in tolerances else "")
+              for c in names]
+    fig = go.Figure([go.Bar(name=f"e_{ax}", x=labels, y=[100.0 * shares[c][k] for c in names],
+                            text=[f"{100.0 * shares[c][k]:.1f}" for c in names], textposition="outside",
+                            cliponaxis=False)
+                     for k, ax in enumerate("xyz")])
+    top = max(100.0 * max(v) for v in shares.values())
+    fig.update_layout(barmode="group", height=480, yaxis=dict(title="share of the error (%)", range=[0, 1.15 * top]),
+                      title=title or "Tolerance budget: each class's share of the worst-case error")
+    return _card(fig, legend=_LEGEND_BELOW | dict(y=-0.22), margin=dict(t=70, b=130))
+
+
+def parallelogram_study(mismatch, ratio, tilt_deg, *, threshold=None, title=None):
+    """The rod-by-rod parallelogram against the ideal one: left, the worst position error
+    of the rod-by-rod model over that of the ideal-parallelogram model against the rods'
+    mismatch within a pair (as a fraction of their common tolerance); right, the largest
+    platform tilt (degrees).  ``ratio`` and ``tilt_deg`` {label: values} (one line each,
+    e.g. per joint spacing); ``threshold`` the ratio drawn dashed (1.1: off by 10 %)."""
+    fig = make_subplots(rows=1, cols=2, subplot_titles=("|e| rod by rod / |e| ideal parallelogram",
+                                                        "largest platform tilt (deg)"))
+    for k, (label, values) in enumerate(ratio.items()):
+        fig.add_trace(go.Scatter(x=list(mismatch), y=list(values), mode="lines+markers", name=label,
+                                 legendgroup=label, line=dict(color=_PALETTE[k % len(_PALETTE)])), 1, 1)
+        fig.add_trace(go.Scatter(x=list(mismatch), y=list(tilt_deg[label]), mode="lines+markers", name=label,
+                                 legendgroup=label, showlegend=False,
+                                 line=dict(color=_PALETTE[k % len(_PALETTE)])), 1, 2)
+    if threshold is not None:
+        fig.add_hline(y=threshold, line=dict(color="gray", dash="dash"), row=1, col=1)
+    fig.update_xaxes(title="mismatch of a pair / rod tolerance")
+    fig.update_yaxes(title="ratio", row=1, col=1)
+    fig.update_yaxes(title="deg", row=1, col=2)
+    fig.update_layout(height=480, title=title or "The parallelogram rod by rod")
+    return _card(fig, legend=_LEGEND_BELOW | dict(y=-0.2), margin=dict(t=80, b=130))

@@ -54,8 +54,8 @@ class Budget(NamedTuple):
     ``worst_case``: (dx, dy, dz) there with every class; ``alone``: {class: (dx, dy, dz)}
     the worst case there with that class only; ``T_d``: {"all": T_d, class: T_d without
     that class} (the scaled classes at T, the others at their tolerances; None where a
-    class removed leaves no scaled class); ``T_d_linear``: the same from the first-order
-    estimate."""
+    class removed leaves no scaled class), or None when not computed; ``T_d_linear``: the
+    same from the first-order estimate."""
 
     contribution: dict
     shares: dict
@@ -283,7 +283,7 @@ def tradeoff(model, targets, eps_rad_values, *, box=casestudy.BOX, center=None,
 
 def class_budget(model, targets, tolerances: dict, *, scaled=("length", "height"), points=None,
                  box=casestudy.BOX, center=None, grid=DEFAULT_GRID, homed: bool = False,
-                 backend: str = "auto") -> Budget:
+                 worst_T_d: bool = True, backend: str = "auto") -> Budget:
     """The tolerance budget of the parameter classes (:class:`Budget`).
 
     ``tolerances`` {class: value} is the tolerance box (length unit, radians); at the grid
@@ -292,7 +292,9 @@ def class_budget(model, targets, tolerances: dict, *, scaled=("length", "height"
     splits exactly by class), and the worst case there with each class alone.  Then T_d
     (:func:`allowable_length`, worst case and first order) with the classes ``scaled``
     at a common T and the others at their tolerances, with every class and without each
-    class (that class exact)."""
+    class (that class exact).  ``worst_T_d`` False skips the worst-case T_d (``T_d`` is
+    then None): each is a Brent search over worst cases, the first-order ones are closed
+    forms."""
     ref = reference(model)
     t = check_tolerances(ref, class_tolerances(tolerances))
     P = as_points(points).reshape(-1, 3) if points is not None else prescribed_points(ref, box, center, grid)
@@ -327,10 +329,8 @@ def class_budget(model, targets, tolerances: dict, *, scaled=("length", "height"
         return allowable_length(ref, targets, points=P, classes=keep, homed=homed, estimator=estimator,
                                 backend=backend, **kw).tol_length
 
-    T_all = {"all": T_d(None, "worst_case")}
-    T_lin = {"all": T_d(None, "linear")}
-    for c in present:
-        T_all[c] = T_d(c, "worst_case")
-        T_lin[c] = T_d(c, "linear")
+    T_lin = {c: T_d(None if c == "all" else c, "linear") for c in ["all", *present]}
+    T_all = ({c: T_d(None if c == "all" else c, "worst_case") for c in ["all", *present]}
+             if worst_T_d else None)
     return Budget(contribution, shares, tuple(float(wc[where[k], k]) for k in range(3)), alone, pts,
                   T_all, T_lin)

@@ -231,32 +231,35 @@ def _zonotope_max(G, budget=4_000_000):
     per = max(1, budget // (len(I) * m * 4))
     for s in range(0, n, per):
         g = Gf[s:s + per]                                              # (b, 3, m)
-        gi, gj = g[:, :, I], g[:, :, J]                                # (b, 3, p)
-        d0 = np.cross(gi, gj, axis=1)
-        gii = np.einsum("bkp,bkp->bp", gi, gi)
-        gjj = np.einsum("bkp,bkp->bp", gj, gj)
-        gij = np.einsum("bkp,bkp->bp", gi, gj)
+        gT = np.swapaxes(g, 1, 2)                                      # (b, m, 3)
+        gi, gj = gT[:, I, :], gT[:, J, :]                              # (b, p, 3)
+        d0 = np.cross(gi, gj)
+        gii = (gi * gi).sum(axis=-1)
+        gjj = (gj * gj).sum(axis=-1)
+        gij = (gi * gj).sum(axis=-1)
         den = gii * gjj - gij * gij
-        with np.errstate(divide="ignore", invalid="ignore"):
-            ai = (gjj[:, None] * gi - gij[:, None] * gj) / den[:, None]
-            aj = (gii[:, None] * gj - gij[:, None] * gi) / den[:, None]
         good = den > 1e-24 * gii * gjj
-        X = np.einsum("bkp,bkm->bpm", d0, g)                           # g_l . d0
-        Yi = np.einsum("bkp,bkm->bpm", np.where(good[:, None], ai, 0.0), g)
-        Yj = np.einsum("bkp,bkm->bpm", np.where(good[:, None], aj, 0.0), g)
-        tol = 1e-12 * np.sqrt(np.einsum("bkp,bkp->bp", d0, d0))[..., None] * scale[s:s + per, None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv = np.where(good, 1.0 / den, 0.0)[..., None]
+        ai = (gjj[..., None] * gi - gij[..., None] * gj) * inv
+        aj = (gii[..., None] * gj - gij[..., None] * gi) * inv
+        X = d0 @ g                                                     # (b, p, m): g_l . d0
+        Yi = ai @ g
+        Yj = aj @ g
+        tol = 1e-12 * np.sqrt((d0 * d0).sum(axis=-1))[..., None] * scale[s:s + per, None, :]
         through = np.abs(X) <= tol
+        sx = np.where(X >= 0.0, 1.0, -1.0)
+        rows = np.arange(len(g))
         for qi, qj in quads:
             Y = qi * Yi + qj * Yj
-            sg = np.where(through, np.where(Y >= 0.0, 1.0, -1.0), np.where(X >= 0.0, 1.0, -1.0))
-            v = np.einsum("bkm,bpm->bpk", g, sg)
-            val = np.sqrt(np.einsum("bpk,bpk->bp", v, v))
-            val = np.where(good, val, 0.0)
+            sg = np.where(through, np.where(Y >= 0.0, 1.0, -1.0), sx)
+            v = sg @ gT                                                # (b, p, 3)
+            val = np.where(good, np.sqrt((v * v).sum(axis=-1)), 0.0)
             i = val.argmax(axis=1)
-            top = val[np.arange(len(g)), i]
+            top = val[rows, i]
             up = top > best[s:s + per]
             best[s:s + per][up] = top[up]
-            arg[s:s + per][up] = sg[np.arange(len(g)), i][up]
+            arg[s:s + per][up] = sg[rows, i][up]
     # all generators parallel: the zonotope is a segment
     flat = best == 0.0
     for r in np.flatnonzero(flat):
@@ -295,7 +298,7 @@ def linear(model, points, tol, *, homed: bool = False) -> Estimate:
 
 # --------------------------------------------------------------------------- worst case
 def worst_case(model, points, tol, *, method: str = "vertex", refine: bool = True,
-               homed: bool = False, backend: str = "auto") -> WorstCase:
+               interior: bool = True, homed: bool = False, backend: str = "auto") -> WorstCase:
     """Largest errors over the whole tolerance box |q_j| <= tol_j (nonlinear model), as
     found by a search: every value returned is reached by a deviation in the box (a
     lower bound of the true maximum, which :func:`deltalib.tolerance.certified` bounds
@@ -313,9 +316,10 @@ def worst_case(model, points, tol, *, method: str = "vertex", refine: bool = Tru
       first-order sensitivity) points into the box along some coordinate by more than
       :data:`KKT_RTOL` of the objective (the vertex is not a local maximum of the box), a
       safeguarded coordinate-wise Newton iteration on the gradient, accepting only
-      increases (:data:`ASCENT_STEPS` steps).  The maximum over a box is not always at a
-      vertex: where a parameter's first-order effect vanishes (the base angle of leg 1
-      on the plane y = 0) the error is even in it and its best value can be interior.
+      increases (:data:`ASCENT_STEPS` steps; ``interior`` False skips it).  The maximum
+      over a box is not always at a vertex: where a parameter's first-order effect
+      vanishes (the base angle of leg 1 on the plane y = 0) the error is even in it and its
+      best value can be interior.
     * ``"enumerate"``: every vertex of the box (2^m for the m non-zero tolerances;
       m <= 20), exact among vertices.
     * ``"optimize"``: ``"vertex"`` followed by a bounded local maximisation (L-BFGS-B with
@@ -346,10 +350,10 @@ def worst_case(model, points, tol, *, method: str = "vertex", refine: bool = Tru
     n, m = len(prob.P), prob.m
     best = np.zeros((n, 4))
     arg = np.zeros((n, 4, m))
-    interior = np.zeros((n, 4), dtype=bool)
+    inside = np.zeros((n, 4), dtype=bool)
     if m == 0:
         return WorstCase(Estimate(*(np.zeros(shape) for _ in range(4))), np.zeros(shape + (4, N_PARAMETERS)),
-                         interior.reshape(shape + (4,)))
+                         inside.reshape(shape + (4,)))
     if method == "enumerate":
         verts = np.array(list(product((1.0, -1.0), repeat=m))) * prob.ta
         for sl in _chunks(n, 2**m):
@@ -360,17 +364,17 @@ def worst_case(model, points, tol, *, method: str = "vertex", refine: bool = Tru
     else:
         for sl in _chunks(n, 8 + 8 * m):
             best[sl], arg[sl] = _vertex_search(prob, sl, refine)
-        if refine:
-            _interior_ascent(prob, best, arg, interior)
+        if refine and interior:
+            _interior_ascent(prob, best, arg, inside)
         if method == "optimize":
             for n_ in range(n):
                 for o in range(4):
                     val, u = _local_max(prob, n_, arg[n_, o], o)
                     if val > best[n_, o]:
                         best[n_, o], arg[n_, o] = val, u
-                        interior[n_, o] = bool(np.any(np.abs(u) < prob.ta))
+                        inside[n_, o] = bool(np.any(np.abs(u) < prob.ta))
     est = Estimate(*(best[:, o].reshape(shape) for o in range(4)))
-    return WorstCase(est, prob.full(arg).reshape(shape + (4, N_PARAMETERS)), interior.reshape(shape + (4,)))
+    return WorstCase(est, prob.full(arg).reshape(shape + (4, N_PARAMETERS)), inside.reshape(shape + (4,)))
 
 
 def _candidates(prob: Problem, sl):

@@ -97,6 +97,8 @@ class Reference:
             check_unscaled(model, "the tolerance model")
         self.model = model
         self.robot = _robot.as_robot(model)
+        if self.robot.is_nominal:
+            check_unscaled(self.robot.drawing, "the tolerance model")
         self.nominal = self.robot.is_nominal
         self.drawing = self.robot.drawing if self.nominal else None
         v = self.robot._values
