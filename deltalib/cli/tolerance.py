@@ -13,7 +13,7 @@ from .common import (CLIError, StageProgress, _fmt, add_geometry, add_memory_lim
 
 __all__ = ["register", "cmd_tolerance", "parse_costs"]
 
-_ESTIMATORS = ("dx", "dy", "dz", "overall")
+_KEYS = ("dx", "dy", "dz", "overall")
 #: The command line's tolerance options: (option, attribute, class, angular).
 _OPTIONS = (("--tol-length", "tol_length", "length", False), ("--tol-angle-deg", "tol_angle_deg", "angle", True),
             ("--eps-deg", "eps_deg", "eps", True), ("--tol-height", "tol_height", "height", False),
@@ -98,8 +98,8 @@ def cmd_tolerance(args):
         return {**m.estimate.as_dict(), "samples": m.samples,
                 "quantiles": {str(p): q.as_dict() for p, q in m.quantiles.items()}}
 
-    found = {k: max(getattr(wc, k), getattr(cert.lower, k)) for k in _ESTIMATORS}
-    gap = {k: (getattr(cert.upper, k) / found[k] - 1.0) if found[k] > 0 else None for k in _ESTIMATORS}
+    found = {k: max(getattr(wc, k), getattr(cert.lower, k)) for k in _KEYS}
+    gap = {k: (getattr(cert.upper, k) / found[k] - 1.0) if found[k] > 0 else None for k in _KEYS}
     out = {"linear": res["linear"].as_dict(), "worst_case": wc.as_dict(), "monte_carlo": mc_dict(mc),
            "certified": {**cert.upper.as_dict(), "lower": cert.lower.as_dict(),
                          "converged": cert.converged, "n_boxes": cert.n_boxes, "gap": gap,
@@ -111,7 +111,7 @@ def cmd_tolerance(args):
 
     def table(rows):
         for label, d in rows:
-            lines.append(f"{label:<24} " + " ".join(f"{d[k]:11.6g}" for k in _ESTIMATORS))
+            lines.append(f"{label:<24} " + " ".join(f"{d[k]:11.6g}" for k in _KEYS))
 
     rows = [("linear (first order)", out["linear"]), ("worst case (found)", out["worst_case"]),
             (f"Monte Carlo max ({mc.samples})", out["monte_carlo"])]
@@ -165,9 +165,11 @@ def cmd_tolerance(args):
                      + (", errors after homing" if args.after_homing else "") + "):")
         for c, v in out["allocation"].items():
             lines.append(f"  {c:<16} +/- {_fmt(v)} {units[c]}   (first order {_fmt(out['allocation_report']['linear'][c])})")
-        lines.append(f"  worst case at the allocation: dx {a.errors[0]:.6g}, dy {a.errors[1]:.6g}, dz {a.errors[2]:.6g}; "
-                     f"shrunk by {a.shrink:.9g} from the first-order optimum (cost {a.linear_cost:.6g}, "
-                     f"dual bound {a.dual_bound:.6g})")
+        lines.append(f"  worst case at the allocation: dx {a.errors[0]:.6g}, dy {a.errors[1]:.6g}, "
+                     f"dz {a.errors[2]:.6g}; cost {a.cost:.6g}")
+        lines.append(f"  the first-order optimum (cost {a.linear_cost:.6g}, at most {a.linear_cost - a.dual_bound:.3g} "
+                     f"above the optimum: the multipliers' dual bound {a.dual_bound:.6g}) times {a.shrink:.9g} "
+                     "to meet the targets by the worst case")
     return out, "\n".join(lines)
 
 

@@ -53,7 +53,7 @@ Lengths are in the robot's unit, angles in radians.
 from .allocation import DEFAULT_COSTS, Allocation, allocate, solve_allocation
 from .allowable import (DEFAULT_GRID, Allowable, Budget, allowable_length, class_budget,
                         prescribed_points, tradeoff, workspace_estimates)
-from .bound import Certificate, certified, covers
+from .bound import Certificate, certified
 from .estimators import AUTO_MIN_WORK, Estimate, WorstCase, linear, worst_case
 from .model import (ANGULAR_CLASSES, CLASS_OF, CLASS_UNITS, CLASSES, CLASSIC, KIND, LEG, LEG_SIGNS,
                     N_PARAMETERS, PARAMETERS, Reference, built_fk, built_joints, check_tolerances,
@@ -68,7 +68,7 @@ __all__ = [
     "Budget", "Allocation", "Reference", "reference", "tolerance_vector", "class_tolerances",
     "class_mask", "deviation", "from_classic", "check_tolerances", "built_fk", "built_joints",
     "pose_error", "homed_error", "home_point", "sensitivity", "leg_factors", "linear",
-    "worst_case", "monte_carlo", "sample_deviations", "certified", "covers",
+    "worst_case", "monte_carlo", "sample_deviations", "certified",
     "workspace_estimates", "prescribed_points", "allowable_length", "tradeoff",
     "class_budget", "allocate", "solve_allocation",
 ]

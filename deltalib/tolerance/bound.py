@@ -44,7 +44,7 @@ from ..workspace import box_corners
 from .estimators import Estimate, worst_case
 from .model import CLASSIC, LEG_SIGNS, check_tolerances, reference
 
-__all__ = ["Certificate", "certified", "covers"]
+__all__ = ["Certificate", "certified"]
 
 
 class Certificate(NamedTuple):
@@ -63,12 +63,6 @@ class Certificate(NamedTuple):
     n_boxes: int
     converged: bool
     seconds: float
-
-
-def covers(homed: bool = False) -> bool:
-    """Whether the certified bound covers the error asked for: the raw error, every
-    parameter class; not the error after homing."""
-    return not homed
 
 
 # --------------------------------------------------------------------------- expressions

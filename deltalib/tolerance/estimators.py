@@ -26,7 +26,7 @@ from scipy import optimize
 from .. import backend as _backend
 from ..errors import DeltaError
 from ..geometry import as_points
-from .model import (KIND, LEG, LEG_SIGNS, N_PARAMETERS, Reference, _error_raw,
+from .model import (KIND, LEG, LEG_SIGNS, N_PARAMETERS, Reference, _error_raw, active_parts,
                     _nominal_factors, _nominal_sensitivity, _raise_assembly, built_factors,
                     check_tolerances, home_point, reference, sens_matrix)
 
@@ -112,6 +112,14 @@ class Problem:
     def m(self) -> int:
         return len(self.active)
 
+    def on(self, backend: str) -> "Problem":
+        """The same problem evaluated on ``backend`` ("numpy" or "numba")."""
+        if backend == self.backend:
+            return self
+        other = object.__new__(Problem)
+        other.__dict__.update(self.__dict__, backend=backend)
+        return other
+
     def full(self, Qa) -> np.ndarray:
         """Deviations (..., 33) of active-column deviations (..., m)."""
         q = np.zeros(np.shape(Qa)[:-1] + (N_PARAMETERS,))
@@ -129,7 +137,7 @@ class Problem:
             if not ok.all():
                 self._raise(P, th, Qa)
             return _objectives(e)
-        q = self.full(Qa)
+        q = active_parts(Qa, self.active)
         e, ok = _error_raw(self.ref, P[:, None, :], th[:, None, :], q, invalid="nan")
         if self.homed:
             eh, okh = _error_raw(self.ref, self.H, self.thH, q, invalid="nan")
@@ -453,6 +461,7 @@ def _interior_ascent(prob: Problem, best, arg, interior, steps: int = ASCENT_STE
         u, fu, gu = U[sel].copy(), f[sel].copy(), g[flag].copy()
         curv = np.full_like(u, np.nan)
         live = np.ones(len(sel), dtype=bool)
+        shrink = np.ones(len(sel))                   # halved at each rejected step
         for _ in range(steps):
             room = _room(u, gu)
             can = room > KKT_RTOL * np.maximum(fu, 1e-300)[:, None]
@@ -463,7 +472,7 @@ def _interior_ascent(prob: Problem, best, arg, interior, steps: int = ASCENT_STE
             # without a concave curvature: to the centre from a bound, else half the way to the
             # bound the gradient points at
             default = np.where(np.abs(u) >= 1.0, -u, 0.5 * (np.sign(gu) - u))
-            step = np.where(can, np.where(np.isfinite(newton), newton, default), 0.0)
+            step = np.where(can, np.where(np.isfinite(newton), newton, default), 0.0) * shrink[:, None]
             step[~live] = 0.0
             trial = np.clip(u + step, -1.0, 1.0)
             ft, Gt, okt = prob.gradient(pts[sel], trial * ta, objs[sel])
@@ -474,6 +483,7 @@ def _interior_ascent(prob: Problem, best, arg, interior, steps: int = ASCENT_STE
                 curv = np.where(moved, (gt - gu) / du, curv)
             up = okt & (ft > fu * (1.0 + 1e-15)) & live
             u[up], fu[up], gu[up] = trial[up], ft[up], gt[up]
+            shrink = np.where(up, 1.0, 0.5 * shrink)
             live &= ~(okt & ~up & (np.abs(step) <= 1e-9).all(axis=1))
         gain = fu > f[sel]
         U[sel[gain]] = u[gain]
@@ -487,10 +497,7 @@ def _local_max(prob: Problem, i, start, o):
     """Bounded maximisation of objective o at point i over the box, from ``start`` (m,)
     (numpy, L-BFGS-B with the analytic gradient)."""
     ta = prob.ta
-    numpy_prob = prob if prob.backend == "numpy" else Problem.__new__(Problem)
-    if numpy_prob is not prob:
-        numpy_prob.__dict__.update(prob.__dict__)
-        numpy_prob.backend = "numpy"
+    numpy_prob = prob.on("numpy")
     idx = np.array([i])
     obj = np.array([o])
 

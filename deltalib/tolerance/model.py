@@ -260,32 +260,61 @@ def _turn(c, s, d):
     return c * cd - s * sd, s * cd + c * sd
 
 
+def parts(q) -> dict:
+    """The non-zero parameter blocks of deviations q (..., 33): {name: (..., 3)}, the
+    deviation of each robot parameter's three legs (a parameter whose deviations are all
+    zero is left out, and the arithmetic uses the reference's value)."""
+    q = np.asarray(q, float)
+    out = {}
+    for k, name in enumerate(_robot.PARAMETERS):
+        block = q[..., 3 * k:3 * k + 3]
+        if np.any(block):
+            out[name] = block
+    return out
+
+
+def active_parts(Qa, active) -> dict:
+    """:func:`parts` of deviations given in the columns ``active`` (m,) only, Qa (..., m)."""
+    out = {}
+    kinds = KIND[active]
+    for k in np.unique(kinds):
+        sel = np.flatnonzero(kinds == k)
+        block = np.zeros(np.shape(Qa)[:-1] + (3,))
+        block[..., LEG[active[sel]]] = Qa[..., sel]
+        out[_robot.PARAMETERS[k]] = block
+    return out
+
+
 def _built(ref: Reference, q):
-    """The built robots' per-leg quantities for deviations q (..., 33): a dict of arrays
-    (..., 3) (R, h, a, b, r, hp and the cosines and sines cp, sp, cu, su, ctr, str_, cq,
-    sq, c0, s0)."""
-    p = ref.base + q
-    tr = ref.trig
-    d = {name: p[..., 3 * k:3 * k + 3] for k, name in enumerate(_robot.PARAMETERS)}
-    dq = {name: q[..., 3 * k:3 * k + 3] for k, name in enumerate(_robot.PARAMETERS)}
-    out = {k: d[k] for k in ("R", "h", "a", "b", "r", "hp")}
-    out["cp"], out["sp"] = _turn(tr[:, 0], tr[:, 1], dq["phi"])
-    turn = dq["phi"] + dq["tilt_vertical"] if np.any(dq["tilt_vertical"]) else dq["phi"]
+    """The built robots' per-leg quantities for deviations q (..., 33) or their
+    :func:`parts`: a dict of arrays (3,) or (..., 3) (R, h, a, b, r, hp and the cosines
+    and sines cp, sp, cu, su, ctr, str_, cq, sq, c0, s0); a parameter that does not
+    deviate keeps the reference's (3,) values."""
+    dev = q if isinstance(q, dict) else parts(q)
+    base, tr = ref.base, ref.trig
+    out = {}
+    for name in ("R", "h", "a", "b", "r", "hp"):
+        k = _P[name]
+        out[name] = base[3 * k:3 * k + 3] + dev[name] if name in dev else base[3 * k:3 * k + 3]
+    zero = np.zeros(3)
+    dphi = dev.get("phi", zero)
+    out["cp"], out["sp"] = _turn(tr[:, 0], tr[:, 1], dphi)
+    turn = dphi + dev["tilt_vertical"] if "tilt_vertical" in dev else dphi
     out["cu"], out["su"] = _turn(tr[:, 2], tr[:, 3], turn)
-    out["ctr"], out["str_"] = _turn(tr[:, 4], tr[:, 5], dq["tilt_radial"])
-    out["cq"], out["sq"] = _turn(tr[:, 6], tr[:, 7], dq["psi"])
-    out["c0"], out["s0"] = _turn(tr[:, 8], tr[:, 9], dq["theta0"])
+    out["ctr"], out["str_"] = _turn(tr[:, 4], tr[:, 5], dev.get("tilt_radial", zero))
+    out["cq"], out["sq"] = _turn(tr[:, 6], tr[:, 7], dev.get("psi", zero))
+    out["c0"], out["s0"] = _turn(tr[:, 8], tr[:, 9], dev.get("theta0", zero))
     return out
 
 
 def _tables(b: dict) -> tuple:
     """D (..., 3 legs, 3), u, axis, w (..., 3, 3) of built legs ``b`` (:func:`_built`)."""
-    zero = np.zeros_like(b["cu"])
-    D = np.stack([b["R"] * b["cp"] - b["r"] * b["cq"], b["R"] * b["sp"] - b["r"] * b["sq"],
-                  b["h"] - b["hp"]], axis=-1)
-    u = np.stack([b["cu"], b["su"], zero], axis=-1)
-    axis = np.stack([-b["ctr"] * b["su"], b["ctr"] * b["cu"], b["str_"]], axis=-1)
-    w = np.stack([b["str_"] * b["su"], -b["str_"] * b["cu"], b["ctr"]], axis=-1)
+    cu, su, ct, st = np.broadcast_arrays(b["cu"], b["su"], b["ctr"], b["str_"])
+    D = np.stack(np.broadcast_arrays(b["R"] * b["cp"] - b["r"] * b["cq"], b["R"] * b["sp"] - b["r"] * b["sq"],
+                                     b["h"] - b["hp"]), axis=-1)
+    u = np.stack([cu, su, np.zeros_like(cu)], axis=-1)
+    axis = np.stack([-ct * su, ct * cu, st], axis=-1)
+    w = np.stack([st * su, -st * cu, ct], axis=-1)
     return D, u, axis, w
 
 
@@ -293,10 +322,11 @@ def table(ref: Reference, q) -> np.ndarray:
     """Leg tables (..., 3, 16) of the robots built with deviations q (..., 33), in the form
     of :func:`deltalib.robot.leg_table` (a zero deviation gives the reference's, bit for
     bit)."""
-    b = _built(ref, np.asarray(q, float))
-    D, u, axis, w = _tables(b)
-    return np.concatenate([D, u, axis, w, b["a"][..., None], b["b"][..., None], b["c0"][..., None],
-                           b["s0"][..., None]], axis=-1)
+    q = np.asarray(q, float)
+    b = _built(ref, q)
+    D, u, axis, w = (np.broadcast_to(x, q.shape[:-1] + (3, 3)) for x in _tables(b))
+    col = [np.broadcast_to(b[k], q.shape[:-1] + (3,))[..., None] for k in ("a", "b", "c0", "s0")]
+    return np.concatenate([D, u, axis, w, *col], axis=-1)
 
 
 def _true_trig(b, theta):
@@ -307,14 +337,23 @@ def _true_trig(b, theta):
 
 def _centres(b, theta):
     """Sphere centres S_i (..., 3, 3) of built legs ``b`` at commanded angles theta, and
-    the pieces the sensitivity needs."""
-    D, u, axis, w = _tables(b)
+    the true angles' cos and sin: S_i = D_i + a_i (cos t u_i + sin t w_i), component by
+    component in the order of :func:`deltalib.kernels.robot.meet`."""
     cs, sn = _true_trig(b, theta)
-    S = D + b["a"][..., None] * (cs[..., None] * u + sn[..., None] * w)
-    return S, (u, w, cs, sn)
+    a = b["a"]
+    Sx = (b["R"] * b["cp"] - b["r"] * b["cq"]) + a * (cs * b["cu"] + sn * (b["str_"] * b["su"]))
+    Sy = (b["R"] * b["sp"] - b["r"] * b["sq"]) + a * (cs * b["su"] + sn * (-b["str_"] * b["cu"]))
+    Sz = (b["h"] - b["hp"]) + a * (cs * 0.0 + sn * b["ctr"])
+    return np.stack(np.broadcast_arrays(Sx, Sy, Sz), axis=-1), (cs, sn)
 
 
 def _raise_assembly(ok, P, q, ref):
+    if isinstance(q, dict):  # parts: the full deviations, for the message
+        full = np.zeros(np.broadcast_shapes(*(v.shape[:-1] for v in q.values())) + (N_PARAMETERS,))
+        for name, v in q.items():
+            k = _P[name]
+            full[..., 3 * k:3 * k + 3] = v
+        q = full
     bad = ~np.asarray(ok)
     idx = tuple(int(i) for i in np.argwhere(bad)[0]) if bad.ndim else ()
     where = f" at index {idx}" if idx else ""
@@ -327,7 +366,8 @@ def _raise_assembly(ok, P, q, ref):
 
 
 def _error_raw(ref: Reference, P, theta, q, *, invalid="raise"):
-    """e (..., 3) of built robots q (..., 33) commanded to P (..., 3) with angles theta."""
+    """e (..., 3) of built robots q (..., 33) (or their :func:`parts`) commanded to P
+    (..., 3) with angles theta."""
     b = _built(ref, q)
     S, _ = _centres(b, theta)
     Pb, ok = _robot.three_spheres(S, b["b"], P)
@@ -454,32 +494,33 @@ def built_factors(ref: Reference, Pb, theta, q):
     a change dq moves Pb by Jinv l with l_i = sum_p k[i, p] dq[p, i]
     (:func:`deltalib.robot.pose_sensitivity` for arrays of robots; k for b is 1)."""
     b = _built(ref, q)
-    S, (u, w, cs, sn) = _centres(b, theta)
+    S, (cs, sn) = _centres(b, theta)
+    _, u, _, w = _tables(b)
     n = (Pb[..., None, :] - S) / b["b"][..., None]
-    z3 = np.zeros_like(b["cp"])
-    radial = np.stack([b["cp"], b["sp"], z3], axis=-1)
-    tangent = np.stack([-b["sp"], b["cp"], z3], axis=-1)
-    f = np.stack([-b["su"], b["cu"], z3], axis=-1)
+
+    def vec(x, y):
+        x, y = np.broadcast_arrays(x, y)
+        return np.stack([x, y, np.zeros_like(x)], axis=-1)
 
     def dot(x):
-        return np.einsum("...ik,...ik->...i", n, x)
+        return np.einsum("...ik,...ik->...i", n, np.broadcast_to(x, n.shape))
 
-    nf, nu, nw = dot(f), dot(u), dot(w)
+    nf, nu, nw = dot(vec(-b["su"], b["cu"])), dot(u), dot(w)
     nz = n[..., 2]
     turn = b["a"] * (cs * nf + sn * b["str_"] * nu)
-    k = np.stack([
-        dot(radial),                                              # R
-        b["R"] * dot(tangent) + turn,                             # phi
+    k = np.stack(np.broadcast_arrays(
+        dot(vec(b["cp"], b["sp"])),                               # R
+        b["R"] * dot(vec(-b["sp"], b["cp"])) + turn,              # phi
         nz,                                                       # h
         b["a"] * sn * (-b["str_"] * nz - b["ctr"] * nf),          # tilt_radial
         turn,                                                     # tilt_vertical
         cs * nu + sn * nw,                                        # a
         b["a"] * (-sn * nu + cs * nw),                            # theta0
         np.ones_like(nz),                                         # b
-        -dot(np.stack([b["cq"], b["sq"], z3], axis=-1)),         # r
-        -b["r"] * dot(np.stack([-b["sq"], b["cq"], z3], axis=-1)),  # psi
+        -dot(vec(b["cq"], b["sq"])),                              # r
+        -b["r"] * dot(vec(-b["sq"], b["cq"])),                    # psi
         -nz,                                                      # hp
-    ], axis=-1)
+    ), axis=-1)
     c0 = np.cross(n[..., 1, :], n[..., 2, :])
     c1 = np.cross(n[..., 2, :], n[..., 0, :])
     c2 = np.cross(n[..., 0, :], n[..., 1, :])

@@ -101,8 +101,7 @@ def monte_carlo(model, points, tol, *, samples: int = 1000, seed=0, distribution
                                     np.array(QUANTILES))
         if not ok.all():
             i = int(np.argmin(ok))
-            prob.backend = "numpy"
-            prob.values(slice(i, i + 1), q[:, prob.active])  # raises by name
+            prob.on("numpy").values(slice(i, i + 1), q[:, prob.active])  # raises by name
     else:
         for sl in _chunks(len(P), len(q)):
             vals = prob.values(sl, q[:, prob.active])  # (n', N, 4)
