@@ -2,8 +2,9 @@
 
 A robot built within its tolerances is the reference robot's 33 parameters (the order of
 :data:`deltalib.robot.NAMES`, ``base``) plus a deviation.  Per point and deviation the
-kernels build the built robot's leg table (the form of :mod:`deltalib.kernels.robot`:
-D = A - c, u, axis, w, a, b, cos theta0, sin theta0) from ``base``, the reference's
+kernels build the built robot's leg table (the form of :mod:`deltalib.kernels.robot`, as
+its flat tuple of 48 numbers: D = A - c, u, axis, w, a, b, cos theta0, sin theta0 per
+leg) from ``base``, the reference's
 cosines and sines ``trig`` (3 legs x 10: phi, phi + tilt_vertical, tilt_radial, psi,
 theta0) turned by the deviation's angles, then intersect the three spheres with
 :func:`deltalib.kernels.robot.meet` at the true arm angles
@@ -32,14 +33,14 @@ import math
 import numpy as np
 
 from .jit import inline, jit, pjit, prange
-from .robot import NL, meet, true_angle
+from .robot import NL, meet, table, true_angle
 
 __all__ = ["errors", "gradient", "mc_reduce", "NQ"]
 
 #: Entries of a deviation vector (11 parameters x 3 legs, parameter-major).
 NQ = 33
-#: Columns of the derivative pieces: R, cos phi, sin phi, r, cos psi, sin psi, cos and sin
-#: of tilt_radial.
+#: Numbers per leg of the derivative pieces: R, cos phi, sin phi, r, cos psi, sin psi, cos
+#: and sin of tilt_radial.
 NX = 8
 
 
@@ -54,45 +55,33 @@ def _rot(c, s, d):
 
 
 @jit
-def _table(base, trig, dev, L, X):
-    """The leg table L (3, NL) and the derivative pieces X (3, NX) of the robot base + dev."""
-    for i in range(3):
-        R = base[i] + dev[i]
-        h = base[6 + i] + dev[6 + i]
-        a = base[15 + i] + dev[15 + i]
-        b = base[21 + i] + dev[21 + i]
-        r = base[24 + i] + dev[24 + i]
-        hp = base[30 + i] + dev[30 + i]
-        dphi = dev[3 + i]
-        cp, sp = _rot(trig[i, 0], trig[i, 1], dphi)
-        cu, su = _rot(trig[i, 2], trig[i, 3], dphi + dev[12 + i])
-        ct, st = _rot(trig[i, 4], trig[i, 5], dev[9 + i])
-        cq, sq = _rot(trig[i, 6], trig[i, 7], dev[27 + i])
-        c0, s0 = _rot(trig[i, 8], trig[i, 9], dev[18 + i])
-        L[i, 0] = R * cp - r * cq
-        L[i, 1] = R * sp - r * sq
-        L[i, 2] = h - hp
-        L[i, 3] = cu
-        L[i, 4] = su
-        L[i, 5] = 0.0
-        L[i, 6] = -ct * su
-        L[i, 7] = ct * cu
-        L[i, 8] = st
-        L[i, 9] = st * su
-        L[i, 10] = -st * cu
-        L[i, 11] = ct
-        L[i, 12] = a
-        L[i, 13] = b
-        L[i, 14] = c0
-        L[i, 15] = s0
-        X[i, 0] = R
-        X[i, 1] = cp
-        X[i, 2] = sp
-        X[i, 3] = r
-        X[i, 4] = cq
-        X[i, 5] = sq
-        X[i, 6] = ct
-        X[i, 7] = st
+def _leg(base, trig, dev, i):
+    """Leg i of the robot base + dev: its 16 leg-table numbers and 8 derivative pieces."""
+    R = base[i] + dev[i]
+    h = base[6 + i] + dev[6 + i]
+    a = base[15 + i] + dev[15 + i]
+    b = base[21 + i] + dev[21 + i]
+    r = base[24 + i] + dev[24 + i]
+    hp = base[30 + i] + dev[30 + i]
+    dphi = dev[3 + i]
+    cp, sp = _rot(trig[i, 0], trig[i, 1], dphi)
+    cu, su = _rot(trig[i, 2], trig[i, 3], dphi + dev[12 + i])
+    ct, st = _rot(trig[i, 4], trig[i, 5], dev[9 + i])
+    cq, sq = _rot(trig[i, 6], trig[i, 7], dev[27 + i])
+    c0, s0 = _rot(trig[i, 8], trig[i, 9], dev[18 + i])
+    row = (R * cp - r * cq, R * sp - r * sq, h - hp, cu, su, 0.0, -ct * su, ct * cu, st,
+           st * su, -st * cu, ct, a, b, c0, s0)
+    return row, (R, cp, sp, r, cq, sq, ct, st)
+
+
+@jit
+def _table(base, trig, dev):
+    """The leg table of the robot base + dev as the flat tuple of
+    :func:`deltalib.kernels.robot.table` (48 numbers), and its derivative pieces (24)."""
+    l0, x0 = _leg(base, trig, dev, 0)
+    l1, x1 = _leg(base, trig, dev, 1)
+    l2, x2 = _leg(base, trig, dev, 2)
+    return l0 + l1 + l2, x0 + x1 + x2
 
 
 @inline
@@ -159,14 +148,12 @@ def errors(base, trig, P, theta, Q, cols, H, thH, homed):
         out = np.empty(3)
         tmp = np.empty(3)
         dev = np.empty(NQ)
-        L = np.empty((3, NL))
-        X = np.empty((3, NX))
         ct = np.cos(theta[p])
         st = np.sin(theta[p])
         row = np.int64(p) * stride
         for k in range(K):
             _scatter(Q, row, k, cols, dev)
-            _table(base, trig, dev, L, X)
+            L, X = _table(base, trig, dev)
             if _error(L, P, p, ct, st, H, hct, hst, homed, out, tmp):
                 e[p, k, 0] = out[0]
                 e[p, k, 1] = out[1]
@@ -185,17 +172,17 @@ def _leg_k(kind, i, nx, ny, nz, L, X, cs, sn):
         return nz
     if kind == 10:  # hp
         return -nz
-    a = L[i, 12]
-    cu, su = L[i, 3], L[i, 4]
+    a = L[16 * i + 12]
+    cu, su = L[16 * i + 3], L[16 * i + 4]
     nu = nx * cu + ny * su
-    nw = nx * L[i, 9] + ny * L[i, 10] + nz * L[i, 11]
+    nw = nx * L[16 * i + 9] + ny * L[16 * i + 10] + nz * L[16 * i + 11]
     if kind == 5:  # a
         return cs * nu + sn * nw
     if kind == 6:  # theta0
         return a * (-sn * nu + cs * nw)
-    R, cp, sp = X[i, 0], X[i, 1], X[i, 2]
-    r, cq, sq = X[i, 3], X[i, 4], X[i, 5]
-    ct, st = X[i, 6], X[i, 7]
+    R, cp, sp = X[NX * i], X[NX * i + 1], X[NX * i + 2]
+    r, cq, sq = X[NX * i + 3], X[NX * i + 4], X[NX * i + 5]
+    ct, st = X[NX * i + 6], X[NX * i + 7]
     nf = -nx * su + ny * cu
     if kind == 0:  # R
         return nx * cp + ny * sp
@@ -219,10 +206,11 @@ def _factors(L, x, y, z, ct, st, Nn, C, cs3, sn3):
         c, s = true_angle(ct[i], st[i], L, i)
         cs3[i] = c
         sn3[i] = s
-        a, ib = L[i, 12], 1.0 / L[i, 13]
-        Nn[i, 0] = (x - L[i, 0] - a * (c * L[i, 3] + s * L[i, 9])) * ib
-        Nn[i, 1] = (y - L[i, 1] - a * (c * L[i, 4] + s * L[i, 10])) * ib
-        Nn[i, 2] = (z - L[i, 2] - a * (c * L[i, 5] + s * L[i, 11])) * ib
+        o = 16 * i
+        a, ib = L[o + 12], 1.0 / L[o + 13]
+        Nn[i, 0] = (x - L[o] - a * (c * L[o + 3] + s * L[o + 9])) * ib
+        Nn[i, 1] = (y - L[o + 1] - a * (c * L[o + 4] + s * L[o + 10])) * ib
+        Nn[i, 2] = (z - L[o + 2] - a * (c * L[o + 5] + s * L[o + 11])) * ib
     for i in range(3):
         j, k = (i + 1) % 3, (i + 2) % 3
         C[i, 0] = Nn[j, 1] * Nn[k, 2] - Nn[j, 2] * Nn[k, 1]
@@ -247,8 +235,6 @@ def gradient(base, trig, P, theta, Q, cols, obj, H, thH, homed):
     hst = np.sin(thH)
     for p in prange(n):
         dev = np.empty(NQ)
-        L = np.empty((3, NL))
-        X = np.empty((3, NX))
         out = np.empty(3)
         pb = np.empty(3)
         hb = np.empty(3)
@@ -263,7 +249,7 @@ def gradient(base, trig, P, theta, Q, cols, obj, H, thH, homed):
         ct = np.cos(theta[p])
         st = np.sin(theta[p])
         _scatter(Q, p, 0, cols, dev)
-        _table(base, trig, dev, L, X)
+        L, X = _table(base, trig, dev)
         if not _pose(L, P[p, 0], P[p, 1], P[p, 2], ct, st, pb):
             continue
         det = _factors(L, pb[0], pb[1], pb[2], ct, st, Nn, C, cs3, sn3)
@@ -365,14 +351,12 @@ def _tables(base, trig, Q, cols, H, thH, homed, T, EH, okH):
     hst = np.sin(thH)
     for k in prange(K):
         dev = np.empty(NQ)
-        X = np.empty((3, NX))
-        L = np.empty((3, NL))
         hb = np.empty(3)
         _scatter(Q, 0, k, cols, dev)
-        _table(base, trig, dev, L, X)
+        L, X = _table(base, trig, dev)
         for i in range(3):
             for c in range(NL):
-                T[k, i, c] = L[i, c]
+                T[k, i, c] = L[NL * i + c]
         okH[k] = True
         if homed:
             if _pose(L, H[0], H[1], H[2], hct, hst, hb):
@@ -390,15 +374,12 @@ def _reduce(T, EH, homed, P, theta, qs, mx, quant, ok):
     nq = qs.shape[0]
     for p in prange(n):
         out = np.empty(3)
-        L = np.empty((3, NL))
         vals = np.empty((4, K))
         ct = np.cos(theta[p])
         st = np.sin(theta[p])
         good = True
         for k in range(K):
-            for i in range(3):  # a copy, not a view: no reference counting in the loop
-                for c in range(NL):
-                    L[i, c] = T[k, i, c]
+            L = table(T[k])  # the 48 numbers of robot k, in registers
             if not _pose(L, P[p, 0], P[p, 1], P[p, 2], ct, st, out):
                 good = False
                 break
