@@ -1,0 +1,293 @@
+"""``deltalib calibrate`` as a user runs it (subprocess): a calibration end to end (the
+robot file it writes is read by the other commands), a plan whose CSV reads back, and
+two hostile-input tables, the measurement file's and the command line's: each case ends
+with status 2, one line on stderr naming the problem (for the file: its name, the row
+and the column), nothing on stdout, no traceback and nothing written."""
+
+from __future__ import annotations
+
+import json
+import math
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+from helpers import run_cli
+
+from deltalib import Geometry
+from deltalib import calibration as cal
+from deltalib import robot as rb
+from deltalib.robotfile import load_robot, save_robot
+
+G_STAR = Geometry(a=39.9863, b=79.9235, R=10.0166, r=9.9834)
+NOMINAL = rb.Robot.nominal(G_STAR, unit="cm")
+G = ["--a", "39.9863", "--b", "79.9235", "--R", "10.0166", "--r", "9.9834"]
+HEADER = "theta1_deg,theta2_deg,theta3_deg,x,y,z\n"
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("calibrate")
+    true = cal.built_robot(NOMINAL, 0.01, math.radians(0.01), math.radians(0.05), seed=1)
+    theta = cal.poses_in_box(NOMINAL, 40, (40, 40, 30), seed=1)
+    good = cal.simulate(true, theta, noise=0.001, seed=1)
+    f = {"dir": tmp, "true": true}
+    f["good"] = tmp / "good.csv"
+    cal.write_measurements(f["good"], good.theta, good.values)
+    f["nominal"] = tmp / "nominal.toml"
+    save_robot(NOMINAL, f["nominal"])
+    rows = cal.measurements_csv(good.theta, good.values).splitlines()
+    f["rows"] = rows
+
+    def csv(name, text, mode="w"):
+        path = tmp / name
+        if isinstance(text, bytes):
+            path.write_bytes(text)
+        else:
+            path.write_text(text, encoding="utf-8")
+        f[name] = path
+
+    body = "\n".join(rows[1:]) + "\n"
+    csv("missing_col.csv", "theta1_deg,theta2_deg,theta3_deg,x,y\n1,2,3,4,5\n")
+    csv("unknown_col.csv", "theta1_deg,theta2_deg,theta3_deg,x,y,z,w\n1,2,3,4,5,6,7\n")
+    csv("dup_col.csv", "theta1_deg,theta2_deg,theta3_deg,x,y,z,z\n1,2,3,4,5,6,7\n")
+    csv("text.csv", HEADER + rows[1] + "\n" + "1.5,abc,3,,,70\n" + body)
+    csv("nan.csv", HEADER + rows[1] + "\n" + "1.5,2,3,nan,,70\n")
+    csv("inf.csv", HEADER + "1.5,2,3,,,inf\n")
+    csv("neg_inf.csv", HEADER + "1.5,-inf,3,,,70\n")
+    csv("nothing.csv", HEADER + rows[1] + "\n" + "1.5,2,3,,,\n")
+    csv("no_angle.csv", HEADER + "1.5,,3,0,0,70\n")
+    csv("dup_row.csv", HEADER + rows[1] + "\n" + rows[2] + "\n" + rows[1] + "\n")
+    csv("cells.csv", HEADER + rows[1] + "\n" + "1,2,3,4\n")
+    csv("big_angle.csv", HEADER + "1,2,300,,,70\n")
+    csv("latin1.csv", (HEADER + "1,2,3,,,70 # M\xfcller\n").encode("latin-1"))
+    csv("binary.csv", b"\x00\x01\x02\xff\xfe")
+    csv("empty.csv", "")
+    csv("blank.csv", "\n\n  \n")
+    csv("header_only.csv", HEADER)
+    csv("underscore.csv", HEADER + "1_0,2,3,,,70\n")
+    radians = cal.measurements_csv(np.radians(good.theta), good.values).splitlines()
+    csv("radians.csv", HEADER + "\n".join(r for r in radians[1:]) + "\n")
+    few = cal.measurements_csv(good.theta[:6], good.values[:6])
+    csv("few.csv", few)
+    alike = cal.simulate(true, np.radians([[5.0, 5.0, 5.0]]) + 1e-6 * np.arange(60).reshape(20, 3))
+    csv("alike.csv", cal.measurements_csv(alike.theta, alike.values))
+    # a robot whose legs cannot close at some commanded angles (G*'s always close)
+    short = rb.Robot.nominal(Geometry(a=30, b=36, R=10, r=5))
+    f["short"] = tmp / "short.toml"
+    save_robot(short, f["short"])
+    near = cal.simulate(short, np.radians(np.random.default_rng(3).uniform(-20, 20, (12, 3))))
+    srows = cal.measurements_csv(near.theta, near.values).splitlines()
+    csv("unreachable.csv", "\n".join(srows[:3] + ["-118,-71,-9,0,0,40"] + srows[3:]) + "\n")
+    f["a_dir"] = tmp / "a_dir"
+    f["a_dir"].mkdir()
+    return f
+
+
+def _run(*args, **kw):
+    return run_cli(*[str(a) for a in args], timeout=300, **kw)
+
+
+# ------------------------------------------------------------------ end to end
+def test_a_calibration_writes_a_robot_file_that_every_command_reads(files):
+    out = files["dir"] / "built.toml"
+    p = _run("calibrate", "--robot", files["nominal"], "--measurements", files["good"],
+             "--out", out, "--json", "--folds", "4")
+    assert p.returncode == 0, p.stderr
+    rep = json.loads(p.stdout)
+    for key in ("rank", "n_parameters", "parameters", "rms_before", "rms_after", "max_before",
+                "max_after", "condition_number", "observability", "validation", "unidentifiable"):
+        assert key in rep, key
+    assert rep["rank"] == 24 and rep["n_parameters"] == 33
+    assert rep["rms_after"] < 0.1 * rep["rms_before"]
+    assert rep["validation"]["folds"] == 4
+    robot = load_robot(out)
+    lib = cal.calibrate(NOMINAL, cal.read_measurements(files["good"]), folds=0).robot
+    np.testing.assert_allclose(robot.vector(), lib.vector(), atol=1e-9)
+    # the identified robot predicts the true one's positions to the noise
+    theta = cal.poses_in_box(NOMINAL, 30, (40, 40, 30), seed=9)
+    assert np.max(np.abs(rb.fk(robot, theta) - rb.fk(files["true"], theta))) < 0.005
+    q = _run("fk", "--robot", out, "--theta-deg", "0,0,0", "--json")
+    assert q.returncode == 0, q.stderr
+    np.testing.assert_allclose(json.loads(q.stdout)["point"], robot.home, atol=1e-9)
+    text = _run("calibrate", *G, "--measurements", files["good"], "--folds", "0")
+    assert text.returncode == 0 and "rank 24 of 33" in text.stdout
+    assert "radially" in text.stdout and "fixed at nominal" in text.stdout
+
+
+def test_a_plan_is_a_measurement_file_to_fill_in(files):
+    out = files["dir"] / "plan.csv"
+    p = _run("calibrate", *G, "--plan", "12", "--box", "40,40,30", "--candidates", "400",
+             "--out", out, "--json")
+    assert p.returncode == 0, p.stderr
+    rep = json.loads(p.stdout)
+    assert rep["n_poses"] == 12 and rep["index"] == "O1" and rep["rank"] == 24
+    text = out.read_text()
+    lines = text.splitlines()
+    assert lines[0] == HEADER.strip() and len(lines) == 13
+    assert all(line.endswith(",,,") for line in lines[1:])
+    theta = np.radians([[float(v) for v in line.split(",")[:3]] for line in lines[1:]])
+    np.testing.assert_allclose(rb.fk(NOMINAL, theta), [q["point"] for q in rep["poses"]], atol=1e-9)
+    # filled in with what the instrument measured, it calibrates
+    filled = cal.simulate(files["true"], theta, noise=0.001, seed=2)
+    full = files["dir"] / "filled.csv"
+    cal.write_measurements(full, filled.theta, filled.values)
+    q = _run("calibrate", *G, "--measurements", full, "--folds", "0", "--json")
+    assert q.returncode == 0, q.stderr and json.loads(q.stdout)["rank"] == 24
+    # without --out the CSV goes to stdout
+    r = _run("calibrate", *G, "--plan", "12", "--box", "40,40,30", "--candidates", "400")
+    assert r.returncode == 0 and r.stdout.splitlines()[0] == HEADER.strip()
+    assert r.stdout == text
+
+
+def test_the_tolerances_as_prior_on_the_command_line(files):
+    p = _run("calibrate", *G, "--measurements", files["good"], "--folds", "0", "--json",
+             "--tol-length", "0.01", "--tol-angle-deg", "0.01", "--tol-theta0-deg", "0.05",
+             "--noise", "0.001")
+    assert p.returncode == 0, p.stderr
+    rep = json.loads(p.stdout)
+    assert rep["prior"] is True and rep["rank"] == 24
+
+
+# ------------------------------------------------------------------ hostile input
+def _case(name, args, words):
+    return pytest.param(name, args, words, id=name)
+
+
+FILE_CASES = [
+    _case("missing column", "missing_col.csv", ["row 1", "no column z"]),
+    _case("unknown column", "unknown_col.csv", ["row 1", "unknown column 'w'"]),
+    _case("duplicated column", "dup_col.csv", ["row 1", "column 'z' appears 2 times"]),
+    _case("text in a number", "text.csv", ["row 3", "column theta2_deg", "'abc' is not a number"]),
+    _case("NaN", "nan.csv", ["row 3", "column x", "NaN"]),
+    _case("infinite value", "inf.csv", ["row 2", "column z", "infinite"]),
+    _case("minus infinity in an angle", "neg_inf.csv", ["row 2", "column theta2_deg", "infinite"]),
+    _case("row measuring nothing", "nothing.csv", ["row 3", "columns x, y, z", "all empty"]),
+    _case("angle left empty", "no_angle.csv", ["row 2", "column theta2_deg", "required"]),
+    _case("duplicated row", "dup_row.csv", ["row 4", "repeats row 2"]),
+    _case("too few cells", "cells.csv", ["row 3", "4 cells, expected 6"]),
+    _case("angle out of range", "big_angle.csv", ["row 2", "column theta3_deg", "outside -180..180"]),
+    _case("not UTF-8", "latin1.csv", ["not UTF-8", "row 2"]),
+    _case("binary file", "binary.csv", ["not UTF-8"]),
+    _case("empty file", "empty.csv", ["is empty"]),
+    _case("blank lines only", "blank.csv", ["is empty"]),
+    _case("header only", "header_only.csv", ["no measurement rows"]),
+    _case("digit separator", "underscore.csv", ["row 2", "column theta1_deg", "'1_0' is not a number"]),
+    _case("angles in radians", "radians.csv", ["columns theta1_deg, theta2_deg, theta3_deg", "radians"]),
+    _case("too few poses", "few.csv", ["too few poses"]),
+    _case("poses all alike", "alike.csv", ["all alike"]),
+    _case("unreachable pose", "unreachable.csv", ["row 4", "cannot reach"]),
+    _case("missing file", "nonexistent.csv", ["does not exist"]),
+    _case("a directory", "a_dir", ["is a directory"]),
+]
+
+
+@pytest.fixture(scope="module")
+def file_runs(files):
+    def one(name):
+        path = files.get(name, files["dir"] / name)
+        out = files["dir"] / f"out_{name}.toml"
+        robot = files["short"] if name == "unreachable.csv" else files["nominal"]
+        return _run("calibrate", "--robot", robot, "--measurements", path, "--out", out), out
+
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        futures = {c.values[1]: pool.submit(one, c.values[1]) for c in FILE_CASES}
+        return {k: fut.result() for k, fut in futures.items()}
+
+
+def _one_line(p, words):
+    assert "Traceback" not in p.stderr, p.stderr
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    assert p.stdout == "", p.stdout
+    lines = [line for line in p.stderr.splitlines() if "done in" not in line]
+    assert len(lines) == 1, p.stderr
+    assert lines[0].startswith("deltalib: error: "), lines[0]
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+
+
+@pytest.mark.parametrize("name,file,words", FILE_CASES)
+def test_a_bad_measurement_file_is_one_line_naming_the_file_row_and_column(name, file, words, file_runs):
+    p, out = file_runs[file]
+    _one_line(p, words)
+    assert "measurement file" in p.stderr and file in p.stderr
+    assert not out.exists()
+
+
+CLI_CASES = [
+    _case("neither mode", [*G], ["give --measurements"]),
+    _case("both modes", [*G, "--measurements", "x.csv", "--plan", "5", "--box", "1,1,1"], ["not both"]),
+    _case("plan without box", [*G, "--plan", "5"], ["--plan N needs --box"]),
+    _case("plan zero", [*G, "--plan", "0", "--box", "40,40,30"], ["--plan", "positive integer"]),
+    _case("plan negative", [*G, "--plan", "-3", "--box", "40,40,30"], ["--plan", "positive integer"]),
+    _case("plan text", [*G, "--plan", "many", "--box", "40,40,30"], ["--plan", "positive integer"]),
+    _case("plan too few", [*G, "--plan", "4", "--box", "40,40,30", "--candidates", "300"],
+          ["plan at least 9 poses"]),
+    _case("plan more than candidates", [*G, "--plan", "50", "--box", "1,1,1", "--candidates", "8"],
+          ["fewer than the 50"]),
+    _case("box bad", [*G, "--plan", "10", "--box", "40,-40,30"], ["--box", "positive"]),
+    _case("box nan", [*G, "--plan", "10", "--box", "nan,40,30"], ["--box", "finite"]),
+    _case("center bad", [*G, "--plan", "10", "--box", "40,40,30", "--center", "0,0"], ["--center"]),
+    _case("candidates zero", [*G, "--plan", "10", "--box", "40,40,30", "--candidates", "0"],
+          ["--candidates", "positive integer"]),
+    _case("candidates huge", [*G, "--plan", "10", "--box", "40,40,30", "--candidates", "99999999"],
+          ["between 1 and 1,000,000"]),
+    _case("index bad", [*G, "--plan", "10", "--box", "40,40,30", "--index", "O9"], ["--index"]),
+    _case("margin bad", [*G, "--plan", "10", "--box", "40,40,30", "--min-type1", "1.5"],
+          ["--min-type1", "[0, 1)"]),
+    _case("loss bad", [*G, "--measurements", "GOOD", "--loss", "cauchy"], ["--loss"]),
+    _case("folds one", [*G, "--measurements", "GOOD", "--folds", "1"], ["folds = 1"]),
+    _case("folds negative", [*G, "--measurements", "GOOD", "--folds", "-2"], ["folds = -2"]),
+    _case("folds too many", [*G, "--measurements", "GOOD", "--folds", "500"], ["--folds 500"]),
+    _case("folds text", [*G, "--measurements", "GOOD", "--folds", "five"], ["--folds", "integer"]),
+    _case("rtol bad", [*G, "--measurements", "GOOD", "--rtol", "2"], ["--rtol", "between 0 and 1"]),
+    _case("f-scale negative", [*G, "--measurements", "GOOD", "--f-scale", "-1"], ["--f-scale", "positive"]),
+    _case("tolerances incomplete", [*G, "--measurements", "GOOD", "--tol-length", "0.01"],
+          ["missing: --tol-angle-deg --tol-theta0-deg"]),
+    _case("noise without tolerances", [*G, "--measurements", "GOOD", "--noise", "0.001"],
+          ["--noise goes with the tolerances"]),
+    _case("tolerance too big", [*G, "--measurements", "GOOD", "--tol-length", "60", "--tol-angle-deg",
+                                "0.01", "--tol-theta0-deg", "0.01"], ["--tol-length 60"]),
+    _case("prior with robust loss", [*G, "--measurements", "GOOD", "--loss", "huber", "--tol-length",
+                                     "0.01", "--tol-angle-deg", "0.01", "--tol-theta0-deg", "0.01"],
+          ["plain squared loss"]),
+    _case("plan option in a calibration", [*G, "--measurements", "GOOD", "--z-only"], ["--z-only is for --plan"]),
+    _case("calibration option in a plan", [*G, "--plan", "10", "--box", "40,40,30", "--loss", "huber"],
+          ["--loss is for a calibration"]),
+    _case("robot file out as CSV", [*G, "--measurements", "GOOD", "--out", "robot.csv"], ["robot file (TOML"]),
+    _case("plan out as TOML", [*G, "--plan", "10", "--box", "40,40,30", "--out", "plan.toml"],
+          ["measurement file (CSV"]),
+    _case("out in a missing folder", [*G, "--measurements", "GOOD", "--out", "/nonexistent/dir/r.toml"],
+          ["cannot write --out"]),
+    _case("out is a directory", [*G, "--measurements", "GOOD", "--out", "DIR"], ["is a directory"]),
+    _case("robot and drawing", ["--robot", "NOMINAL", "--a", "3", "--measurements", "GOOD"],
+          ["--robot FILE replaces"]),
+    _case("no robot", ["--measurements", "GOOD"], ["the robot is required"]),
+    _case("memory limit", [*G, "--plan", "10", "--box", "40,40,30", "--candidates", "1000000",
+                           "--max-memory-gb", "0.001"], ["of memory"]),
+]
+
+
+def _fill(args, files):
+    sub = {"GOOD": str(files["good"]), "DIR": str(files["a_dir"]), "NOMINAL": str(files["nominal"])}
+    return [sub.get(a, a) for a in args]
+
+
+@pytest.fixture(scope="module")
+def cli_runs(files):
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        futures = {c.values[0]: pool.submit(_run, "calibrate", *_fill(c.values[1], files))
+                   for c in CLI_CASES}
+        return {k: fut.result() for k, fut in futures.items()}
+
+
+@pytest.mark.parametrize("name,args,words", CLI_CASES)
+def test_hostile_command_lines_are_one_line_and_status_2(name, args, words, cli_runs):
+    _one_line(cli_runs[name], words)
+
+
+def test_the_tables_cover_the_issues_classes():
+    names = " ".join(c.values[0] for c in FILE_CASES)
+    for word in ("missing column", "text in a number", "NaN", "infinite", "measuring nothing",
+                 "duplicated row", "radians", "not UTF-8", "empty file"):
+        assert word in names, word
