@@ -478,6 +478,11 @@ def test_the_klipper_model_matches_its_description_and_our_robot_of_it():
         ref = klipper_position(cfg, spos)
         w = complex(p[0], -p[1]) * complex(math.cos(math.pi / 6), math.sin(math.pi / 6)) * 10
         np.testing.assert_allclose(ref, [w.real, w.imag, 10 * (bed - p[2])], atol=1e-9)
+    # the descent's fast height model is the general one
+    since = abs0[None, :] - np.array([[-t[list(kl.STEPPER_OF_LEG).index(j)] for j in range(3)]
+                                      for t in theta])
+    np.testing.assert_allclose(kl._fast_heights(params, since), kl.klipper_heights(cfg, since),
+                               atol=1e-9)
     # the endstop's absolute angle is the arm's angle with the effector at (0, 0, endstop)
     for j in range(3):
         single = kl.KlipperConfig(cfg.shoulder_radius, cfg.shoulder_height, cfg.angles,

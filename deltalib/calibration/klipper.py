@@ -183,6 +183,51 @@ def klipper_heights(cfg: KlipperConfig, since_endstop) -> np.ndarray:
     return klipper_fk(cfg, _abs_endstops(cfg) - np.asarray(since_endstop, float))[..., 2]
 
 
+def _endstop_angle(sr, sh, ua, la, e):
+    """An arm's angle (radians, Klipper's frame) with the effector at (0, 0, e): the root of
+    smaller |s| of (ua cos s - sr)^2 + (sh + ua sin s - e)^2 = la^2 (scalars)."""
+    X, Z = -sr, e - sh
+    K = (ua * ua + X * X + Z * Z - la * la) / (2.0 * ua)
+    rr = math.hypot(X, Z)
+    if not rr or abs(K) > rr:
+        return math.nan
+    base, half = math.atan2(Z, X), math.acos(K / rr)
+    s1 = (base + half + math.pi) % (2 * math.pi) - math.pi
+    s2 = (base - half + math.pi) % (2 * math.pi) - math.pi
+    return s1 if abs(s1) <= abs(s2) else s2
+
+
+def _fast_heights(params: dict, since: np.ndarray) -> np.ndarray:
+    """:func:`klipper_heights` for the descent's many evaluations: the same arithmetic on
+    component arrays (``since`` (n, 3)), without building a configuration."""
+    sr, sh = params["shoulder_radius"], params["shoulder_height"]
+    ex, ey, ez = [], [], []
+    for j, s in enumerate("abc"):
+        ua, la = params[f"upper_arm_{s}"], params[f"lower_arm_{s}"]
+        ang = math.radians(params[f"angle_{s}"])
+        spos = _endstop_angle(sr, sh, ua, la, params[f"endstop_{s}"]) - since[:, j]
+        rad = sr + ua * np.cos(spos)
+        ex.append(rad * math.cos(ang))
+        ey.append(rad * math.sin(ang))
+        ez.append(sh + ua * np.sin(spos))
+    r = [params[f"lower_arm_{s}"] ** 2 for s in "abc"]
+    ax, ay, az = ex[1] - ex[0], ey[1] - ey[0], ez[1] - ez[0]      # n2
+    bx, by, bz = ex[2] - ex[0], ey[2] - ey[0], ez[2] - ez[0]      # n3
+    dx, dy, dz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+    dd = dx * dx + dy * dy + dz * dz
+    c2 = 0.5 * (ax * ax + ay * ay + az * az + r[0] - r[1])
+    c3 = 0.5 * (bx * bx + by * by + bz * bz + r[0] - r[2])
+    # q = (c2 (n3 x d) + c3 (d x n2)) / |d|^2
+    qx = (c2 * (by * dz - bz * dy) + c3 * (dy * az - dz * ay)) / dd
+    qy = (c2 * (bz * dx - bx * dz) + c3 * (dz * ax - dx * az)) / dd
+    qz = (c2 * (bx * dy - by * dx) + c3 * (dx * ay - dy * ax)) / dd
+    h = (r[0] - (qx * qx + qy * qy + qz * qz)) / dd
+    with np.errstate(invalid="ignore"):
+        t = np.sqrt(h)
+    sign = np.where(dz > 0, -1.0, 1.0)
+    return ez[0] + qz + sign * t * dz
+
+
 def _mm_per_unit(robot: rb.Robot, mm_per_unit):
     if mm_per_unit is not None:
         k = float(mm_per_unit)
@@ -311,7 +356,7 @@ def klipper_calibrate(nominal: rb.Robot, data: Measurements, *, bed_z: float,
     adjust = EXTENDED if extended else BASIC
 
     def error(params):
-        z = klipper_heights(KlipperConfig.of(params), since)
+        z = _fast_heights(params, since)
         return float(np.sum((z - target) ** 2)) if np.all(np.isfinite(z)) else math.inf
 
     params, best, rounds, evals = coordinate_descent(adjust, cfg0.params(), error)

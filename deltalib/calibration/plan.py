@@ -60,11 +60,17 @@ class Candidates(NamedTuple):
 
 
 def _grid_counts(size, n: int) -> tuple[int, int, int]:
-    """Points along x, y, z for about ``n`` points spaced alike (at least 2 per axis)."""
+    """Points along x, y, z, spaced alike (at least 2 per axis), whose number is nearest
+    ``n`` among the spacings tried (a geometric scan about the ideal spacing)."""
     size = np.asarray(size, float)
-    h = (np.prod(size) / n) ** (1.0 / 3.0)
-    counts = [max(2, int(round(s / h)) + 1) for s in size]
-    return tuple(counts)
+    h0 = (np.prod(size) / n) ** (1.0 / 3.0)
+    best = None
+    for h in h0 * np.geomspace(0.5, 2.0, 401):
+        counts = tuple(max(2, int(round(s / h)) + 1) for s in size)
+        gap = abs(math.prod(counts) - n)
+        if best is None or gap < best[0]:
+            best = (gap, counts)
+    return best[1]
 
 
 def candidates(robot: rb.Robot, box, center=None, *, n: int = DEFAULT_CANDIDATES,
