@@ -79,6 +79,8 @@ def files(tmp_path_factory):
     near = cal.simulate(short, np.radians(np.random.default_rng(3).uniform(-20, 20, (12, 3))))
     srows = cal.measurements_csv(near.theta, near.values).splitlines()
     csv("unreachable.csv", "\n".join(srows[:3] + ["-118,-71,-9,0,0,40"] + srows[3:]) + "\n")
+    f["klipper"] = tmp / "klipper.toml"
+    save_robot(NOMINAL.replace(frame="klipper"), f["klipper"])
     f["a_dir"] = tmp / "a_dir"
     f["a_dir"].mkdir()
     return f
@@ -263,13 +265,16 @@ CLI_CASES = [
     _case("robot and drawing", ["--robot", "NOMINAL", "--a", "3", "--measurements", "GOOD"],
           ["--robot FILE replaces"]),
     _case("no robot", ["--measurements", "GOOD"], ["the robot is required"]),
+    _case("robot in another frame", ["--robot", "KLIPPER", "--measurements", "GOOD"],
+          ["klipper frame"]),
     _case("memory limit", [*G, "--plan", "10", "--box", "40,40,30", "--candidates", "1000000",
                            "--max-memory-gb", "0.001"], ["of memory"]),
 ]
 
 
 def _fill(args, files):
-    sub = {"GOOD": str(files["good"]), "DIR": str(files["a_dir"]), "NOMINAL": str(files["nominal"])}
+    sub = {"GOOD": str(files["good"]), "DIR": str(files["a_dir"]), "NOMINAL": str(files["nominal"]),
+           "KLIPPER": str(files["klipper"])}
     return [sub.get(a, a) for a in args]
 
 

@@ -24,15 +24,15 @@ within 0.1 % of that largest, the first in the order of :data:`deltalib.robot.NA
 halves of one unseen combination, are settled the same way every time); the other 33 -
 rank parameters are fixed at their nominal values.
 
-**Observability indices** of the chosen columns J~_I (singular values s_1 >= ... >= s_L,
-L the rank, m poses):
+**Observability indices** of the chosen columns J~_I (singular values s_1 >= ... >= s_p,
+p the rank, m poses):
 
-* O1 = (s_1 s_2 ... s_L)^(1/L) / sqrt(m)  (Borm & Menq 1991; maximising it is D-optimal);
-* O2 = s_L / s_1, the inverse of the condition number (Driels & Pathre 1990 used the
+* O1 = (s_1 s_2 ... s_p)^(1/p) / sqrt(m)  (Borm & Menq 1991; maximising it is D-optimal);
+* O2 = s_p / s_1, the inverse of the condition number (Driels & Pathre 1990 used the
   condition number; written inverted, as Sun & Hollerbach 2008 do, so that all four are
   maximised);
-* O3 = s_L, the smallest singular value (Nahvi, Hollerbach & Hayward 1994);
-* O4 = s_L^2 / s_1, the noise amplification index (Nahvi & Hollerbach 1996).
+* O3 = s_p, the smallest singular value (Nahvi, Hollerbach & Hayward 1994);
+* O4 = s_p^2 / s_1, the noise amplification index (Nahvi & Hollerbach 1996).
 
 **The unseen combinations in words.**  The null space of J~ (the right singular vectors
 below the rank threshold) is described in a vocabulary of motions computed from the
@@ -324,7 +324,7 @@ class Identifiability(NamedTuple):
     rank threshold; ``scaling`` (:class:`Scaling`); ``null_space`` (33, 33 - rank): the
     unseen directions in scaled units (orthonormal); ``unidentifiable``: those in words;
     ``observability``: O1-O4 of the identified columns; ``condition_number`` of those
-    columns (s_1 / s_L)."""
+    columns (s_1 / s_p)."""
 
     rank: int
     identified: np.ndarray

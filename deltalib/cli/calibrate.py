@@ -198,6 +198,10 @@ def _plan(args, robot):
 
 def cmd_calibrate(args):
     robot = robot_of(args)
+    if robot.frame != "thesis":
+        raise CLIError(f"the robot is stated in the {robot.frame} frame; calibrate reads and writes "
+                       "poses in the thesis frame (z down from the base, angles positive down): "
+                       "give the robot in the thesis frame")
     if (args.measurements is None) == (args.plan is None):
         raise CLIError("give --measurements FILE.csv to calibrate, or --plan N --box LX,LY,LZ to "
                        "plan the poses to measure (not both)")
