@@ -28,6 +28,11 @@ measurements, and
    same identified parameters); the held-out RMS and largest error over every measured
    coordinate.  An overfitted model shows as a held-out error well above the fit's.
 
+With the tolerances the robot was built to (``prior_std``, :func:`tolerance_prior`) the
+deviations from nominal enter the least squares as prior observations of zero: the
+maximum a posteriori estimate, which keeps what the data barely see (the x and y of a
+height probe) near nominal instead of following the noise.
+
 Refusals (:class:`CalibrationError`, one line): too few measured coordinates for the
 identified parameters (also in a training fold), poses all alike, a pose the nominal
 robot cannot reach or that is singular, a fit that does not converge.  Errors are in the
