@@ -346,7 +346,7 @@ JSON_RUNS = {
     "tolerance": ["tolerance", *G, "--point", "0,0,60", "--tol-length", "0.01", "--samples", "50"],
     "robot": ["robot", *G],
     "robot huge": ["robot", *HUGE],
-    "calibrate": ["calibrate", *G, "--plan", "8", "--box", "10,10,8", "--candidates", "200"],
+    "calibrate": ["calibrate", *G, "--plan", "10", "--box", "10,10,8", "--candidates", "200"],
     "design": lambda f: ["design", "--config", str(f["tiny_design"])],
     "atlas": lambda f: ["atlas", "--config", str(f["tiny_atlas"]), "--out", str(f["dir"] / "atlas_out"),
                         "--workers", "1"],
