@@ -91,7 +91,7 @@ NAMES = tuple(f"{p}_{i}" for p in PARAMETERS for i in (1, 2, 3))
 UNITS = ("mm", "cm", "m")
 #: Frames a robot may be stated in (what its user types and reads; the model is always in
 #: the thesis frame).
-FRAMES = ("thesis", "klipper")
+FRAMES = ("thesis", "klipper", "smoothieware", "trossen")
 #: Largest accepted actuator-axis tilt and actuator zero offset, degrees: the tilts are
 #: small rotations of an axis mounted horizontal, the offset an error of its zero.
 MAX_TILT_DEG = 45.0
@@ -199,8 +199,9 @@ class Robot:
     psi : platform joints' angles, radians (default: phi's nominal 0, 120, 240 degrees)
     hp : platform joints' z offsets, length (default 0)
     unit : "mm", "cm", "m" or None (unstated: the caller's unit)
-    frame : "thesis" (default) or "klipper": the frame its user types and reads (the
-        command line converts; the model itself is always in the thesis frame)
+    frame : "thesis" (default), "klipper", "smoothieware" or "trossen": the frame its user
+        types and reads (:mod:`deltalib.frames`; the command line converts, the model
+        itself is always in the thesis frame)
 
     A robot is immutable.  Bad values raise :class:`RobotError` naming the parameter, the
     leg and the value; so does a robot whose legs cannot assemble at theta = 0.

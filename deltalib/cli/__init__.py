@@ -38,20 +38,23 @@ from ..kinematics import fk, ik
 from ..stiffness import stiffness_indices
 from ..workspace import box_check
 from .common import (MAX_GRID_AXIS, MAX_GRID_POINTS, CLIError, StageProgress, _fmt, _Parser,
-                     add_geometry, add_memory_limit, geometry_of, int_triple, json_text, number,
-                     output_error, positive_triple, triple, triple_interval, write_output)
+                     add_geometry, add_memory_limit, eps_deg_of, geometry_of, int_triple, json_text,
+                     machine_io, machine_of, number, output_error, positive_triple, triple,
+                     triple_interval, write_output)
 
+from . import firmware as _firmware_commands
 from . import robot as _robot_commands
 
 #: Modules of further commands, each with ``register(command)`` (see :func:`build_parser`).
-COMMAND_MODULES: tuple = (_robot_commands,)
+COMMAND_MODULES: tuple = (_robot_commands, _firmware_commands)
 
 __all__ = ["main", "build_parser", "parse_args", "json_text", "write_output", "output_error",
            "CLIError", "StageProgress", "MAX_GRID_AXIS", "MAX_GRID_POINTS"]
 
 # --- commands -------------------------------------------------------------------------
 def cmd_ik(args):
-    theta = np.rad2deg(ik(geometry_of(args), args.point))
+    io = machine_io(args)  # points and angles in the robot's frame (deltalib.frames)
+    theta = io.theta_out(np.rad2deg(ik(geometry_of(args), io.point(args.point))))
     out = {"theta_deg": [float(t) for t in theta]}
     text = "theta_deg = " + ", ".join(_fmt(t) for t in out["theta_deg"])
     return out, text
@@ -61,50 +64,60 @@ def cmd_fk(args):
     if max(abs(t) for t in args.theta_deg) > 360.0:
         raise CLIError(f"--theta-deg values must be within -360..360 degrees, got "
                        f"{','.join(f'{t:g}' for t in args.theta_deg)}")
-    P = fk(geometry_of(args), np.deg2rad(args.theta_deg))
+    io = machine_io(args)
+    P = io.point_out(fk(geometry_of(args), np.deg2rad(io.theta_in(args.theta_deg))))
     out = {"point": [float(v) for v in P]}
     return out, "point = " + ", ".join(_fmt(v) for v in out["point"])
 
 
 def cmd_workspace(args):
-    g = geometry_of(args)
-    res = box_check(g, args.box, g.home if args.center is None else args.center)
+    g, io = geometry_of(args), machine_io(args)
+    res = box_check(g, io.axes(args.box), g.home if args.center is None else io.point(args.center))
+    outside = io.point_out(res.outside_point)
     out = {
         "corners_inside": res.corners_inside,
         "box_inside": res.box_inside,
-        "outside_point": None if res.outside_point is None else [float(v) for v in res.outside_point],
+        "outside_point": None if outside is None else [float(v) for v in outside],
     }
     text = (f"corners inside W (thesis eq. 2.41): {res.corners_inside}\n"
             f"whole box inside W: {res.box_inside}")
-    if res.outside_point is not None:
-        text += "\npoint of the box outside W: " + ", ".join(_fmt(v) for v in res.outside_point)
+    if outside is not None:
+        text += "\npoint of the box outside W: " + ", ".join(_fmt(v) for v in outside)
     return out, text
 
 
 def cmd_stiffness(args):
-    kappa, eta = stiffness_indices(geometry_of(args), args.point, k=args.k)
+    kappa, eta = stiffness_indices(geometry_of(args), machine_io(args).point(args.point), k=args.k)
     out = {"stiffness_index": float(kappa), "condition_index": float(eta)}
     return out, f"stiffness index kappa_s = {_fmt(kappa)}\ncondition index eta_s = {_fmt(eta)}"
 
 
 def cmd_error(args):
-    if not 0 < args.eps_deg < 90:
-        raise CLIError(f"--eps-deg must be positive and below 90 degrees, got {args.eps_deg:g}")
-    e = geometric_error(geometry_of(args), args.point, math.radians(args.eps_deg))
-    out = {"dx": float(e.dx), "dy": float(e.dy), "dz": float(e.dz), "overall": float(e.overall)}
+    eps_deg, io = eps_deg_of(args), machine_io(args)  # --eps-deg, or --eps-steps K steps
+    if not 0 < eps_deg < 90:
+        raise CLIError(f"--eps-deg must be positive and below 90 degrees, got {eps_deg:g}")
+    e = geometric_error(geometry_of(args), io.point(args.point), math.radians(eps_deg))
+    out = io.errors({"dx": float(e.dx), "dy": float(e.dy), "dz": float(e.dz), "overall": float(e.overall)})
     return out, "\n".join(f"{k} = {_fmt(v)}" for k, v in out.items())
 
 
 # --- output ---------------------------------------------------------------------------
 
 def cmd_level2(args):
-    res = level2(geometry_of(args), args.accuracy, box=args.box, center=args.center,
-                 grid=args.grid, eps_deg=args.eps_deg, model=args.model)
+    io = machine_io(args)  # boxes, targets and grids along the robot's axes
+    try:
+        res = level2(geometry_of(args), io.axes(args.accuracy), box=io.axes(args.box),
+                     center=io.point(args.center), grid=io.axes(args.grid), eps_deg=args.eps_deg,
+                     model=args.model)
+    except DeltaError as exc:
+        raise type(exc)(io.text(str(exc))) from None
     out = res.as_dict()  # eps_d_deg, roots_deg, and the limiting axis, notes, model
-    roots = ", ".join("none" if x is None else _fmt(x) for x in res.roots_deg)
-    text = "\n".join([f"eps_d = {_fmt(res.eps_d_deg)} deg (set by the {res.axis} axis)",
-                      f"roots of f_x, f_y, f_z (deg) = {roots}", *res.notes])
-    return out, text
+    out.update(roots_deg=io.axes(out["roots_deg"]), axis=io.axis(out["axis"]),
+               notes=[io.text(n) for n in out["notes"]])
+    roots = ", ".join("none" if x is None else _fmt(x) for x in out["roots_deg"])
+    text = "\n".join([f"eps_d = {_fmt(res.eps_d_deg)} deg (set by the {out['axis']} axis)",
+                      f"roots of f_x, f_y, f_z (deg) = {roots}", *out["notes"]])
+    return _firmware_commands.level2_steps(args, out, text)
 
 
 
@@ -158,7 +171,9 @@ def cmd_tolerance(args):
         raise CLIError(f"--max-boxes must be a positive integer, got {args.max_boxes}")
     if args.point is not None and (args.center is not None or args.grid is not None):
         raise CLIError("--center and --grid go with --box, not with --point")
-    g = geometry_of(args)
+    g, io = geometry_of(args), machine_io(args)
+    args.point, args.box, args.center = io.point(args.point), io.axes(args.box), io.point(args.center)
+    args.grid, args.accuracy = io.axes(args.grid), io.axes(args.accuracy)
     tol = tl.tolerance_vector(args.tol_length, math.radians(args.tol_angle_deg), math.radians(args.eps_deg))
     grid = tuple(args.grid) if args.grid is not None else tl.DEFAULT_GRID
     progress = StageProgress() if (args.box is not None and (args.progress or not args.json)) else None
@@ -171,13 +186,14 @@ def cmd_tolerance(args):
         if progress is not None:
             progress.close()
     mc, cert = res["monte_carlo"], res["certified"]
-    out = {"linear": res["linear"].as_dict(), "worst_case": res["worst_case"].as_dict(),
-           "monte_carlo": {**mc.estimate.as_dict(), "samples": mc.samples,
-                           "quantiles": {str(p): q.as_dict() for p, q in mc.quantiles.items()}},
-           "certified": {**cert.upper.as_dict(), "lower": cert.lower.as_dict(),
+    ax = io.errors  # dx, dy, dz along the robot's axes
+    out = {"linear": ax(res["linear"].as_dict()), "worst_case": ax(res["worst_case"].as_dict()),
+           "monte_carlo": {**ax(mc.estimate.as_dict()), "samples": mc.samples,
+                           "quantiles": {str(p): ax(q.as_dict()) for p, q in mc.quantiles.items()}},
+           "certified": {**ax(cert.upper.as_dict()), "lower": ax(cert.lower.as_dict()),
                          "converged": cert.converged, "n_boxes": cert.n_boxes}}
-    where = (f"point {', '.join(_fmt(v) for v in args.point)}" if args.point is not None else
-             f"box {', '.join(_fmt(v) for v in args.box)} ({'x'.join(str(k) for k in grid)} grid)")
+    where = (f"point {', '.join(_fmt(v) for v in io.point_out(args.point))}" if args.point is not None else
+             f"box {', '.join(_fmt(v) for v in io.axes(args.box))} ({'x'.join(str(k) for k in io.axes(grid))} grid)")
     lines = [f"largest errors over the tolerance box at the {where}:",
              f"{'estimator':<22} {'dx':>11} {'dy':>11} {'dz':>11} {'overall':>11}"]
     rows = [("linear (first order)", out["linear"]), ("worst case", out["worst_case"]),
@@ -193,8 +209,9 @@ def cmd_tolerance(args):
         allow = tl.allowable_length(g, args.accuracy, points=args.point, box=args.box, center=args.center,
                                     grid=grid, tol_angle_rad=math.radians(args.tol_angle_deg),
                                     eps_rad=math.radians(args.eps_deg))
-        out["allowable"] = {"tol_length": allow.tol_length, "axis": allow.axis}
-        lines.append(f"allowable length tolerance T_d = {_fmt(allow.tol_length)} (set by the {allow.axis} axis)")
+        out["allowable"] = {"tol_length": allow.tol_length, "axis": io.axis(allow.axis)}
+        lines.append(f"allowable length tolerance T_d = {_fmt(allow.tol_length)} (set by the "
+                     f"{io.axis(allow.axis)} axis)")
     return out, "\n".join(lines)
 
 
@@ -315,7 +332,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_memory_limit(p)
     add_geometry(p)
     p.add_argument("--point", type=triple, required=True, metavar="X,Y,Z")
-    p.add_argument("--eps-deg", type=number, required=True, metavar="E", help="actuator error, degrees")
+    p.add_argument("--eps-deg", type=number, metavar="E", help="actuator error, degrees")
+    p.add_argument("--eps-steps", type=number, metavar="K",
+                   help="actuator error as K steps of the robot's step angle (a robot with one: "
+                   "imported from firmware, a preset, or step_deg in [firmware]), in place of --eps-deg")
     p = command("level2", cmd_level2, "Level 2 design: allowable actuator error eps_d for "
                 "accuracy targets over a prescribed box (Brent's method)")
     add_memory_limit(p)
@@ -330,6 +350,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="search interval of eps, degrees (default 0.001,0.5)")
     p.add_argument("--model", choices=list(_objectives.ERROR_MODELS), default=_objectives.DEFAULT_ERROR_MODEL,
                    help="error model (default: geometric, Algorithm 1)")
+    p.add_argument("--eps-steps", type=number, metavar="K",
+                   help="the robot's actuator error as K steps of its step angle: also say whether K "
+                   "steps meet the targets, and eps_d in steps")
     p = command("design", cmd_design, "the bi-level cascaded design (Level 1 NSGA-II, Level 2 "
                 "on every Pareto member); default: the thesis's case study")
     add_memory_limit(p)

@@ -22,8 +22,9 @@ from tqdm import tqdm
 from ..geometry import Geometry
 
 __all__ = ["CLIError", "triple", "number", "int_triple", "positive_triple", "triple_interval",
-           "add_geometry", "robot_of", "geometry_of", "json_text", "output_error", "write_output",
-           "StageProgress", "add_memory_limit", "MAX_GRID_AXIS", "MAX_GRID_POINTS"]
+           "add_geometry", "robot_of", "machine_of", "machine_io", "MachineIO", "geometry_of",
+           "eps_deg_of", "json_text", "output_error", "write_output", "StageProgress",
+           "add_memory_limit", "MAX_GRID_AXIS", "MAX_GRID_POINTS"]
 
 #: Largest number of grid points along one axis, and in a whole grid, that ``--grid`` accepts.
 MAX_GRID_AXIS = 100_000
@@ -80,36 +81,138 @@ def number(text: str) -> float:
 
 def add_geometry(p: argparse.ArgumentParser) -> None:
     """The robot's options: the drawing ``--a --b --R --r``, or ``--robot FILE`` (a robot
-    file, :mod:`deltalib.robotfile`) in their place."""
+    file, :mod:`deltalib.robotfile`) or ``--preset NAME`` (:mod:`deltalib.presets`) in their
+    place.  A robot in a firmware's frame (Klipper, Smoothieware) takes and prints points and
+    angles in that frame (:func:`machine_io`)."""
     g = p.add_argument_group("robot: the drawing --a --b --R --r (length unit of your choice; the "
-                             "case study uses cm), or --robot FILE")
+                             "case study uses cm), or --robot FILE, or --preset NAME")
     g.add_argument("--a", type=number, help="proximal link length")
     g.add_argument("--b", type=number, help="distal link length")
     g.add_argument("--R", type=number, help="base radius O to A_i")
     g.add_argument("--r", type=number, help="platform radius P to C_i")
     g.add_argument("--robot", metavar="FILE",
                    help="a robot file (TOML, [robot] table: per-leg parameters, see "
-                   "`deltalib robot --help`) in place of --a --b --R --r")
+                   "`deltalib robot --help`) in place of --a --b --R --r; points and angles are typed "
+                   "and printed in the robot's frame (its [robot] frame key)")
+    g.add_argument("--preset", metavar="NAME",
+                   help="a published robot (`deltalib presets` lists them) in place of --a --b --R --r; "
+                   "points and angles in its frame")
 
 
-def robot_of(args):
-    """The robot the options name: a :class:`~deltalib.robot.Robot` (from ``--robot``) or,
-    for ``--a --b --R --r``, the nominal robot of that drawing."""
+def machine_of(args):
+    """The machine the options name (:class:`~deltalib.firmware.machine.Machine`): from
+    ``--robot`` (its frame and [firmware] table), ``--preset``, or the nominal robot of
+    ``--a --b --R --r`` in the thesis frame.  Read once per command (kept on ``args``)."""
+    cached = getattr(args, "_machine", None)
+    if cached is not None:
+        return cached
+    from ..firmware.machine import Machine
     from ..robot import Robot
-    from ..robotfile import load_robot
 
     lengths = {k: getattr(args, k, None) for k in ("a", "b", "R", "r")}
     given = [f"--{k}" for k, v in lengths.items() if v is not None]
-    if getattr(args, "robot", None) is not None:
+    robot_file, preset = getattr(args, "robot", None), getattr(args, "preset", None)
+    if robot_file is not None and preset is not None:
+        raise CLIError("--robot FILE and --preset NAME each name the robot: give one, not both")
+    if robot_file is not None or preset is not None:
         if given:
-            raise CLIError(f"--robot FILE replaces --a --b --R --r: give one or the other, not both "
+            which = "--robot FILE" if robot_file is not None else "--preset NAME"
+            raise CLIError(f"{which} replaces --a --b --R --r: give one or the other, not both "
                            f"(also given: {' '.join(given)})")
-        return load_robot(args.robot)
-    missing = [f"--{k}" for k, v in lengths.items() if v is None]
-    if missing:
-        raise CLIError(f"the robot is required: --robot FILE, or all of --a --b --R --r "
-                       f"(missing: {' '.join(missing)})")
-    return Robot.nominal(Geometry(**lengths))
+        if robot_file is not None:
+            from ..robotfile import load_machine
+
+            machine = load_machine(robot_file)
+        else:
+            from ..presets import preset as _preset
+
+            machine = _preset(preset).machine()
+    else:
+        missing = [f"--{k}" for k, v in lengths.items() if v is None]
+        if missing:
+            raise CLIError(f"the robot is required: --robot FILE, --preset NAME, or all of --a --b --R --r "
+                           f"(missing: {' '.join(missing)})")
+        machine = Machine(Robot.nominal(Geometry(**lengths)))
+    args._machine = machine
+    return machine
+
+
+def robot_of(args):
+    """The robot the options name: a :class:`~deltalib.robot.Robot` (from ``--robot`` or
+    ``--preset``) or, for ``--a --b --R --r``, the nominal robot of that drawing."""
+    return machine_of(args).robot
+
+
+class MachineIO:
+    """What a command types and prints, converted between the robot's frame and the thesis
+    frame the models compute in (:class:`deltalib.frames.Frame`); the identity for a robot
+    in the thesis frame, so that a drawing's outputs are unchanged."""
+
+    def __init__(self, frame):
+        self.frame = frame
+        self.thesis = frame.is_thesis
+
+    def point(self, P):
+        """A point typed in the robot's frame, in the thesis frame."""
+        return P if self.thesis or P is None else self.frame.to_thesis(P)
+
+    def point_out(self, P):
+        """A thesis-frame point in the robot's frame."""
+        return P if self.thesis or P is None else self.frame.from_thesis(P)
+
+    def theta_in(self, theta):
+        """Actuated angles typed in the robot's order and sign, as the thesis legs'."""
+        return theta if self.thesis else self.frame.angles_to_thesis(theta)
+
+    def theta_out(self, theta):
+        """The thesis legs' actuated angles in the robot's order and sign."""
+        return theta if self.thesis else self.frame.angles_from_thesis(theta)
+
+    def axes(self, triple):
+        """A per-axis triple (box edges, targets, grid counts, errors) between the frames'
+        axes (its own inverse)."""
+        return triple if self.thesis or triple is None else list(self.frame.axes_to_thesis(triple))
+
+    def errors(self, d: dict) -> dict:
+        """A dict with dx, dy, dz (and other keys) in the robot's axes."""
+        if self.thesis or not self.frame.axis_swap or not {"dx", "dy"} <= set(d):
+            return d
+        out = dict(d)
+        out["dx"], out["dy"] = d["dy"], d["dx"]
+        return out
+
+    def axis(self, name: str) -> str:
+        return name if self.thesis else self.frame.axis_name(name)
+
+    def text(self, message: str) -> str:
+        return message if self.thesis else self.frame.relabel(message)
+
+
+def machine_io(args) -> MachineIO:
+    """The conversions of the robot the options name (see :class:`MachineIO`)."""
+    return MachineIO(machine_of(args).frame)
+
+
+def eps_deg_of(args, *, required: bool = True):
+    """The actuator error of ``--eps-deg E`` or ``--eps-steps K`` (K steps of the robot's
+    step angle, its [firmware] step_deg: the largest of its actuators'), degrees; None
+    when neither is given and not ``required``."""
+    eps = getattr(args, "eps_deg", None)
+    steps = getattr(args, "eps_steps", None)
+    if steps is not None:
+        if eps is not None:
+            raise CLIError("--eps-deg and --eps-steps both give the actuator error: give one")
+        if not steps > 0:
+            raise CLIError(f"--eps-steps must be positive, got {steps:g}")
+        step = machine_of(args).step_deg
+        if step is None:
+            raise CLIError("--eps-steps needs the robot's step angle: a robot imported from a firmware "
+                           "configuration (deltalib import), a preset with one, or step_deg in the "
+                           "robot file's [firmware] table")
+        return steps * step
+    if eps is None and required:
+        raise CLIError("the actuator error is required: --eps-deg E (degrees) or --eps-steps K")
+    return eps
 
 
 def geometry_of(args):

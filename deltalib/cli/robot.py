@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .common import _fmt, add_geometry, robot_of
+from .common import _fmt, add_geometry, machine_of
 
 __all__ = ["register", "cmd_robot"]
 
@@ -12,7 +12,8 @@ _ROWS = (("R", "R"), ("phi_deg", "phi (deg)"), ("h", "h"), ("tilt_radial_deg", "
 
 
 def cmd_robot(args):
-    robot = robot_of(args)
+    machine = machine_of(args)
+    robot = machine.robot
     out = robot.as_dict()
     unit = robot.unit or "the robot's unit"
     lines = [f"{'parameter':<20} {'leg 1':>14} {'leg 2':>14} {'leg 3':>14}"]
@@ -21,6 +22,18 @@ def cmd_robot(args):
     lines.append(f"home (theta = 0): {', '.join(_fmt(v) for v in out['home'])}")
     lines.append(f"lengths in {unit}; frame: {robot.frame}; "
                  + ("nominal (every deviation zero)" if robot.is_nominal else "built (deviations from the drawing)"))
+    if not machine.frame.is_thesis or machine.step_deg is not None or machine.name:
+        # the machine's frame and firmware data (deltalib.firmware.machine), beside the legs
+        out["machine"] = machine.as_dict()
+        fr = machine.frame
+        if not fr.is_thesis:
+            legs = ", ".join(f"{fr.actuators[fr.order[i]]} = leg {i + 1}" for i in range(3))
+            lines.append(f"{fr.describe()}; {legs}")
+            lines.append(f"home in the {fr.name} frame: {', '.join(_fmt(v) for v in out['machine']['home'])}")
+        if machine.step_deg is not None:
+            lines.append(f"step angle: {_fmt(machine.step_deg)} deg (--eps-steps counts these)")
+        if machine.name:
+            lines.append(f"{machine.name}" + (f" [{machine.source}]" if machine.source else ""))
     return out, "\n".join(lines)
 
 
