@@ -72,6 +72,12 @@ def _files(tmp):
     f["population"].write_text("[workspace]\ngrid = [10, 10, 8]\n[ga]\npopulation = 100000\n")
     f["tiny_design"] = tmp / "tiny_design.toml"
     f["tiny_design"].write_text(TINY_DESIGN)
+    f["klipper_cfg"] = tmp / "printer.cfg"  # the kinematics of Klipper's example rotary delta
+    f["klipper_cfg"].write_text("[printer]\nkinematics: rotary_delta\nshoulder_radius: 33.9\n"
+                                "shoulder_height: 412.9\n[stepper_a]\nstep_distance: 0.001963495\n"
+                                "position_endstop: 252\nupper_arm_length: 170\nlower_arm_length: 320\n"
+                                "[stepper_b]\nstep_distance: 0.001963495\n[stepper_c]\n"
+                                "step_distance: 0.001963495\n")
     f["tiny_atlas"] = tmp / "tiny_atlas.toml"
     f["tiny_atlas"].write_text(TINY_ATLAS)
     return f
@@ -347,6 +353,10 @@ JSON_RUNS = {
     "design": lambda f: ["design", "--config", str(f["tiny_design"])],
     "atlas": lambda f: ["atlas", "--config", str(f["tiny_atlas"]), "--out", str(f["dir"] / "atlas_out"),
                         "--workers", "1"],
+    "import": lambda f: ["import", str(f["klipper_cfg"])],
+    "export": ["export", "--preset", "klipper-example", "--format", "klipper"],
+    "presets": ["presets"],
+    "robot": ["robot", *G],
 }
 
 
@@ -367,7 +377,7 @@ def test_every_command_is_covered():
 
 def _files_stub():
     from pathlib import Path
-    return {k: Path("/x") for k in ("tiny_design", "tiny_atlas", "dir")}
+    return {k: Path("/x") for k in ("tiny_design", "tiny_atlas", "dir", "klipper_cfg")}
 
 
 @pytest.mark.parametrize("name", list(JSON_RUNS))

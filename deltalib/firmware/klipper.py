@@ -86,7 +86,9 @@ def sections(text: str, source: str = "klipper config") -> dict:
             continue
         if in_auto:
             if line.startswith("#*#"):
-                auto.append((n, line[3:].lstrip(" ") if line[3:4] == " " else line[3:]))
+                body = line[4:] if line[3:4] == " " else line[3:]
+                if auto or body.strip().startswith("["):  # Klipper's header lines come first
+                    auto.append((n, body))
             continue
         main.append((n, line))
     out: dict = {}
@@ -243,7 +245,7 @@ def parse(text, *, source: str = "klipper config", effector_radius: float | None
         pes.append(_get(secs, st, "position_endstop", source, default=pe_a))
         steps.append(_step_deg(secs, st, source))
     min_z = _get(secs, "printer", "minimum_z_position", source, default=0.0)
-    if min_z > min(pes):
+    if "minimum_z_position" in secs["printer"] and min_z > min(pes):
         line = secs["printer"]["minimum_z_position"][1]
         raise FirmwareError(f"{source}: [printer] minimum_z_position = {min_z:g} (line {line}) is above the "
                             f"lowest position_endstop {min(pes):g} (Klipper's maxval)")
@@ -382,7 +384,10 @@ def _canonical(robot: Robot) -> bool:
             and not np.any(robot.tilt_vertical) and not np.any(robot.tilt_radial))
 
 
-def _parameters(machine: Machine) -> dict:
+def _parameters(machine: Machine, true_endstops=None) -> dict:
+    """Klipper's parameters of a machine in its family; ``true_endstops``: the arms' true
+    angles at the endstops (thesis legs, radians) when they come from another robot (the
+    robot as built, for a fit), else the machine's own (:func:`_true_endstops`)."""
     rob, fr, fw = machine.robot, machine.frame, machine.firmware
     L = rob.legs
     D = L.A - L.c
@@ -397,8 +402,10 @@ def _parameters(machine: Machine) -> dict:
     offset = float(np.mean(D[:, 2]))
     SH = fr.height - offset
     pes = list(fw.position_endstop) if fw.position_endstop is not None else None
-    if pes is None or np.any(rob.theta0 != 0.0) or offset != 0.0:
-        pes = _endstops_for(machine, pes)
+    if true_endstops is not None or pes is None or np.any(rob.theta0 != 0.0) or offset != 0.0:
+        if true_endstops is None:
+            true_endstops = _true_endstops(rob, fr, pes)
+        pes = _endstops_for(rob, fr, true_endstops)
     return {"shoulder_radius": SR, "shoulder_height": SH,
             "upper_arm_length": [float(v) for v in fr.actuators_from_legs(rob.a)],
             "lower_arm_length": [float(v) for v in fr.actuators_from_legs(rob.b)],
@@ -413,24 +420,36 @@ def _angle_of(fr: Frame, phi: float) -> float:
     return preimage(lambda a: float(np.deg2rad(fr.leg_angle_deg(a))), phi, guess)
 
 
-def _endstops_for(machine: Machine, configured):
-    """position_endstop of each stepper such that Klipper's arm angle at the endstop is the
-    arm's true angle there: the configured endstop's commanded angle (the arms
-    horizontal, 0, when none is configured) plus the zero offset theta0."""
-    rob, fr = machine.robot, machine.frame
-    nominal = rob.replace(theta0=np.zeros(3))
+def _true_endstops(rob: Robot, fr: Frame, configured) -> np.ndarray:
+    """The arms' true angles (thesis legs, radians) where the endstops trigger: the angle
+    commanded there plus the zero offset theta0.  The commanded angle at an endstop is the
+    one the robot's geometry gives at the build centre, z = position_endstop (what Klipper
+    derives from it); with no position_endstop, the arms are taken as horizontal there
+    (commanded 0)."""
+    if configured is None:
+        cmd = np.zeros(3)
+    else:
+        nominal = rob.replace(theta0=np.zeros(3))
+        cmd = np.zeros(3)
+        for k in range(3):
+            leg = fr.order.index(k)
+            th, ok = _leg_angles(nominal, fr.to_thesis([0.0, 0.0, configured[k]]))
+            if not ok[leg]:
+                raise FirmwareError(f"position_endstop = {configured[k]:g} of {STEPPERS[k]} is out of its arm's "
+                                    "reach")
+            cmd[leg] = th[leg]
+    return cmd + np.asarray(rob.theta0)
+
+
+def _endstops_for(rob: Robot, fr: Frame, true_endstops) -> list:
+    """position_endstop of each stepper (Klipper's order) such that Klipper's arm angle at
+    the endstop, derived from it with the robot's geometry, is the arm's true angle there:
+    leg i's elbow S_i at that angle, and the build centre b_i below it."""
     L = rob.legs
     out = []
     for k in range(3):
         leg = fr.order.index(k)
-        if configured is None:
-            cmd = 0.0
-        else:
-            th, ok = _leg_angles(nominal, fr.to_thesis([0.0, 0.0, configured[k]]))
-            if not ok[leg]:
-                raise FirmwareError(f"position_endstop = {configured[k]:g} of {STEPPERS[k]} is out of its arm's reach")
-            cmd = float(th[leg])
-        true = cmd + float(L.theta0[leg])
+        true = float(true_endstops[leg])
         S = (L.A - L.c)[leg] + L.a[leg] * (math.cos(true) * L.u[leg] + math.sin(true) * L.w[leg])
         rho2 = S[0] ** 2 + S[1] ** 2
         if rho2 > L.b[leg] ** 2:
@@ -467,12 +486,19 @@ def inexpressible(robot: Robot, rel: float = 1e-12) -> list:
     return out
 
 
+def _one_r(robot: Robot) -> float:
+    """The robot's platform radius: its r when the legs share one, else their mean."""
+    return float(robot.r[0]) if np.ptp(robot.r) == 0.0 else float(np.mean(robot.r))
+
+
 def _family(robot: Robot, p) -> Robot:
     """Klipper's family as robots (thesis frame, mm): p = (SR, dz, phi_1..3, a_1..3,
-    b_1..3, theta0_1..3), r the robot's mean r."""
-    r = float(np.mean(robot.r))
+    b_1..3), r the robot's mean r, and the robot's own zero offsets (Klipper's absolute
+    angles are anchored at the endstops' true angles, so a member is compared with the
+    robot at the robot's true angles)."""
+    r = _one_r(robot)
     phi = np.asarray(p[2:5])
-    return Robot(R=p[0] + r, r=r, phi=phi, psi=phi, h=p[1], a=p[5:8], b=p[8:11], theta0=p[11:14],
+    return Robot(R=p[0] + r, r=r, phi=phi, psi=phi, h=p[1], a=p[5:8], b=p[8:11], theta0=robot.theta0,
                  unit="mm", frame=robot.frame)
 
 
@@ -504,15 +530,16 @@ def export(machine: Machine, *, shoulder_height: float | None = None) -> Export:
     L = rob.legs
     D = L.A - L.c
     p0 = np.concatenate([[float(np.mean(np.einsum("ij,ij->i", D, L.u))), float(np.mean(D[:, 2]))],
-                         np.arctan2(L.u[:, 1], L.u[:, 0]), rob.a, rob.b, rob.theta0])
+                         np.arctan2(L.u[:, 1], L.u[:, 0]), rob.a, rob.b])
     size = float(np.max(rob.a + rob.b))
-    scale = np.concatenate([[size, size], [1e-3] * 3, [size] * 6, [1e-3] * 3])
+    scale = np.concatenate([[size, size], [1e-3] * 3, [size] * 6])
     p, best = _fit.fit(lambda q: _family(rob, q), p0, sample, scale)
     e0 = _fit.controller_error(rob, _family(rob, p0), sample)
     e1 = _fit.controller_error(rob, best, sample)
     if not e1[0] <= e0[0]:
         best, e1 = _family(rob, p0), e0
-    params = _parameters(Machine(best, fr, fw, name=machine.name, source=machine.source))
+    ends = _true_endstops(rob, fr, fw.position_endstop)  # the robot's own, not the fit's
+    params = _parameters(Machine(best, fr, fw, name=machine.name, source=machine.source), ends)
     out = _reread(params, best, fw, machine)
     notes.append(f"Klipper's rotary_delta cannot express this robot's {'; '.join(problems)}")
     notes.append(f"wrote the nearest Klipper configuration (least squares over {len(sample.points)} workspace "
@@ -545,7 +572,7 @@ def _reread(p, robot, fw, machine) -> Machine:
     """The machine the written parameters describe, as :func:`parse` reads them back."""
     values = dict(a=p["upper_arm_length"], b=p["lower_arm_length"], angles=p["angle"])
     steps = [_step_back(s) for s in p["step_deg"]]
-    m = _machine(p["shoulder_radius"], p["shoulder_height"], values, float(np.mean(robot.r)),
+    m = _machine(p["shoulder_radius"], p["shoulder_height"], values, _one_r(robot),
                  p["position_endstop"], steps, p["minimum_z_position"], machine.source or "export")
     return m.replace(name=machine.name)
 

@@ -191,7 +191,7 @@ def inexpressible(robot: Robot, rel: float = 1e-12) -> list:
 
 
 def _family(robot: Robot, p) -> Robot:
-    r = float(np.mean(robot.r))
+    r = float(robot.r[0]) if np.ptp(robot.r) == 0.0 else float(np.mean(robot.r))
     return Robot(R=p[0] + r, r=r, h=p[1], a=p[2], b=p[3], unit="mm", frame=robot.frame)
 
 
