@@ -358,7 +358,6 @@ JSON_RUNS = {
     "import": lambda f: ["import", str(f["klipper_cfg"])],
     "export": ["export", "--preset", "klipper-example", "--format", "klipper"],
     "presets": ["presets"],
-    "robot": ["robot", *G],
 }
 
 
