@@ -29,8 +29,10 @@ def cases():
 def test_at_least_1000_cases_of_every_kind_with_refusals(cases):
     assert len(cases) >= 1000
     kinds = Counter(c["fn"] for c in cases)
-    assert set(kinds) == {"ik", "fk", "workspace", "stiffness", "error", "level2", "builtFk", "tolerance"}
+    assert set(kinds) == {"ik", "fk", "workspace", "stiffness", "error", "level2", "builtFk", "tolerance",
+                          "klipperConfig", "klipperFk", "klipperIk", "klipperError"}
     assert kinds["builtFk"] >= 100 and kinds["tolerance"] >= 100
+    assert min(kinds[k] for k in port_cases.KLIPPER_KINDS) >= 40
     refused = Counter(c["fn"] for c in cases if "error" in c)
     assert set(refused) == set(kinds), f"every function needs refusals too: {refused}"
     assert all(("expect" in c) != ("error" in c) for c in cases)
@@ -85,7 +87,7 @@ def test_answers_hold_independently(cases):
     """ik answers close every leg (|C_i - B_i| = b); workspace outside points are outside W."""
     checked = 0
     for c in cases:
-        if "expect" not in c:
+        if "expect" not in c or c["fn"].startswith("klipper"):
             continue
         g = Geometry(**c["args"][0])
         if c["fn"] == "ik":
@@ -138,7 +140,9 @@ def test_tolerance_cases_came_after_the_others_from_their_own_stream(cases):
     """Adding the tolerance functions left the earlier cases as they were."""
     first = [c["fn"] for c in cases]
     k = first.index("builtFk")
-    assert set(first[k:]) == {"builtFk", "tolerance"} and "builtFk" not in first[:k]
+    last = first.index("klipperConfig")
+    assert set(first[k:last]) == {"builtFk", "tolerance"} and "builtFk" not in first[:k]
+    assert set(first[last:]) == set(port_cases.KLIPPER_KINDS)
     tol = [c for c in cases if c["fn"] == "tolerance" and "expect" in c]
     assert {c["expect"]["vertices"] for c in tol} >= {2**12, 2**15, 2**18}
     assert sum("error" in c for c in cases if c["fn"] == "tolerance") >= 10
@@ -220,3 +224,27 @@ def test_agree_flags_wrong_tolerance_answers(cases):
     assert "relative" in port_cases.agree(tc, {"value": worse})
     fewer = dict(tc["expect"], vertices=tc["expect"]["vertices"] // 2)
     assert "vertices" in port_cases.agree(tc, {"value": fewer})
+
+
+def test_klipper_cases_hold_against_klippers_own_kinematics(cases):
+    """The Klipper cases' answers against Klipper's kinematics re-derived in
+    test_firmware.py (elbows and the spheres below them, in Klipper's frame)."""
+    from test_firmware import klipper_fk, klipper_ik
+
+    from deltalib.firmware import klipper
+
+    kinds = Counter(c["fn"] for c in cases if c["fn"].startswith("klipper") and "error" in c)
+    assert kinds["klipperConfig"] >= 9 and kinds["klipperFk"] >= 1 and kinds["klipperError"] >= 1, kinds
+    checked = 0
+    for c in cases:
+        if c["fn"] not in ("klipperFk", "klipperIk") or "expect" not in c:
+            continue
+        p = klipper.parameters(klipper.parse(c["args"][0]))
+        cfg = {"SR": p["shoulder_radius"], "SH": p["shoulder_height"], "ua": p["upper_arm_length"],
+               "la": p["lower_arm_length"], "angle": p["angle"]}
+        if c["fn"] == "klipperFk":
+            assert np.max(np.abs(np.array(c["expect"]["point"]) - klipper_fk(cfg, np.radians(c["args"][1])))) <= 1e-9
+        else:
+            assert np.max(np.abs(np.radians(c["expect"]["theta_deg"]) - klipper_ik(cfg, c["args"][1]))) <= 1e-9
+        checked += 1
+    assert checked >= 60

@@ -9,8 +9,8 @@ refuses records the refusal (``"error"``: the message), and the port must refuse
 
 Each case is a dict ``{"fn", "args", "expect" | "error", "meta"}``:
 
-* ``fn``: one of ``ik, fk, workspace, stiffness, error, level2, builtFk, tolerance`` (the
-  port's names);
+* ``fn``: one of ``ik, fk, workspace, stiffness, error, level2, builtFk, tolerance,
+  klipperConfig, klipperFk, klipperIk, klipperError`` (the port's names);
 * ``args``: the port's positional arguments, in order, JSON-ready
   (``ik(G, P)``, ``fk(G, theta_deg)``, ``workspace(G, box, center)``,
   ``stiffness(G, P, k)``, ``error(G, P, eps_deg)``,
@@ -32,6 +32,19 @@ point, as ``{"linear": {dx, dy, dz, overall}, "worst_case": {...}, "vertices": 2
 These cases are drawn from their own random stream (``seed + 1``), after the others, so
 that adding them left the earlier cases as they were.
 
+The Klipper cases (``seed + 2``, last) hold the port's reading of a pasted configuration
+(the paste-your-configuration explorer of chapter 11) to :mod:`deltalib.firmware.klipper`:
+``klipperConfig(text)`` is ``deltalib import --format klipper FILE --json`` (its ``robot``
+and ``machine``, the source's name left out), ``klipperFk(text, theta_deg)``,
+``klipperIk(text, point)`` and ``klipperError(text, point, steps)`` are ``deltalib fk / ik
+/ error --robot FILE`` (``--eps-steps``) of the imported robot, in Klipper's frame.  The
+configurations are random rotary deltas (per-stepper arms and angles among them, comments,
+continuation lines, a SAVE_CONFIG block, the two ways of stating the step) and refusals of
+every class (:func:`_klipper_text`).  The error of a built robot (steppers off their default
+angles or with unequal arms) is Algorithm 1 with deltalib.robot's forward kinematics at the
+eight corners of the input box, each in the mode of the commanded point (what
+:func:`deltalib.accuracy.geometric_error` computes for a drawing).
+
 :func:`tolerances` states the agreement required of the port, and :func:`agree` applies
 it; both are shared by the browser test and the unit test of this module.
 """
@@ -39,6 +52,7 @@ it; both are shared by the browser test and the unit test of this module.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 
@@ -50,7 +64,8 @@ from ..kinematics import fk
 from ..workspace import box_check, h
 
 
-__all__ = ["generate", "answer", "agree", "tolerances", "KINDS", "TOLERANCE_KINDS", "NEAR_BOUNDARY"]
+__all__ = ["generate", "answer", "agree", "tolerances", "KINDS", "TOLERANCE_KINDS", "KLIPPER_KINDS",
+           "NEAR_BOUNDARY"]
 
 #: How many cases of each kind :func:`generate` draws per 1,000 (level2 is the costly one).
 KINDS = {"ik": 200, "fk": 170, "workspace": 110, "boundary": 10, "stiffness": 200, "error": 200, "level2": 40,
@@ -58,6 +73,8 @@ KINDS = {"ik": 200, "fk": 170, "workspace": 110, "boundary": 10, "stiffness": 20
 #: Cases of the manufacturing-tolerance functions per 1,000 of :data:`KINDS` (drawn after
 #: them, from their own random stream), refusals included.
 TOLERANCE_KINDS = {"builtFk": 120, "tolerance": 120}
+#: Cases of the Klipper functions per 1,000 of :data:`KINDS` (their own random stream).
+KLIPPER_KINDS = {"klipperConfig": 60, "klipperFk": 40, "klipperIk": 40, "klipperError": 40}
 #: Near-boundary band of the workspace check, as |max h_i over the box| / (a + b)^4: the
 #: port refines the worst grid point of each h_i by a projected gradient ascent, deltalib by
 #: L-BFGS-B; both stop within this of the local maximum, so ``box_inside`` may differ only
@@ -68,7 +85,8 @@ NEAR_BOUNDARY = 1e-7
 def tolerances() -> dict:
     """Relative agreement required per function (see :func:`agree`)."""
     return {"ik": 1e-9, "fk": 1e-9, "stiffness": 1e-9, "workspace": 1e-9, "error": 1e-6, "level2": 1e-6,
-            "builtFk": 1e-6, "tolerance": 1e-6}
+            "builtFk": 1e-6, "tolerance": 1e-6, "klipperConfig": 1e-12, "klipperFk": 1e-9, "klipperIk": 1e-9,
+            "klipperError": 1e-6}
 
 
 def _cli(command: str, G: dict, **options) -> dict:
@@ -109,9 +127,11 @@ def answer(fn: str, args: list) -> dict:
             out = _built_fk(G, *args[1:])
         elif fn == "tolerance":
             out = _tolerance(G, *args[1:])
+        elif fn.startswith("klipper"):
+            out = _klipper(fn, *args)
         else:
             raise ValueError(f"unknown function {fn!r}")
-    except (DeltaError, cli.CLIError) as exc:
+    except (DeltaError, cli.CLIError, _Refused) as exc:
         return {"error": str(exc)}
     res = {"expect": out}
     if fn == "workspace":
@@ -119,6 +139,98 @@ def answer(fn: str, args: list) -> dict:
         chk = box_check(g, args[1], g.home if args[2] is None else args[2])
         res["meta"] = {"worst_h": float(chk.worst_h), "scale": (g.a + g.b) ** 4}
     return res
+
+
+class _Refused(Exception):
+    """A command line run that ended with status 2 (its one line)."""
+
+
+_PARSER: list = []
+
+
+def _run_cli(argv) -> dict:
+    """The JSON answer of ``deltalib ARGV --json`` (its parser built once), or
+    :class:`_Refused` with the one line the command line prints."""
+    import json
+
+    if not _PARSER:
+        _PARSER.append(cli.build_parser())
+    try:
+        args = _PARSER[0].parse_args(cli._join_negative_values([*argv, "--json"]))
+        out, _ = args.func(args)
+    except (cli.CLIError, DeltaError) as exc:
+        raise _Refused(str(exc).replace("\n", " ")) from None
+    return json.loads(cli.json_text(out))
+
+
+def _klipper(fn: str, text: str, *rest) -> dict:
+    """deltalib's answer to a Klipper case (module docstring), through a temporary file."""
+    import tempfile
+    from pathlib import Path
+
+    from ..firmware import klipper
+    from ..robotfile import save_machine
+
+    with tempfile.TemporaryDirectory() as tmp:
+        try:
+            return _klipper_in(fn, text, rest, Path(tmp), klipper, save_machine)
+        except _Refused as exc:  # the messages name the file: the same for every run
+            raise _Refused(str(exc).replace(tmp + os.sep, "")) from None
+        except DeltaError as exc:
+            raise _Refused(str(exc).replace(tmp + os.sep, "")) from None
+
+
+def _klipper_in(fn, text, rest, tmp, klipper, save_machine) -> dict:
+    """_klipper's work in the folder ``tmp``."""
+    cfg = tmp / "printer.cfg"
+    cfg.write_text(text, encoding="utf-8")
+    if fn == "klipperConfig":
+        out = _run_cli(["import", "--format", "klipper", str(cfg)])
+        machine = {k: v for k, v in out["machine"].items() if k != "source"}
+        return {"robot": out["robot"], "machine": machine}
+    m = klipper.read(cfg)
+    path = tmp / "robot.toml"
+    save_machine(m, path)
+    join = lambda v: ",".join(repr(float(x)) for x in v)  # noqa: E731
+    if fn == "klipperFk":
+        return _run_cli(["fk", "--robot", str(path), "--theta-deg", join(rest[0])])
+    if fn == "klipperIk":
+        return _run_cli(["ik", "--robot", str(path), "--point", join(rest[0])])
+    point, steps = rest
+    if m.robot.is_nominal:
+        return _run_cli(["error", "--robot", str(path), "--point", join(point), "--eps-steps", repr(float(steps))])
+    return _built_error(m, point, steps)
+
+
+def _built_error(machine, point, steps) -> dict:
+    """Algorithm 1 for a built robot with deltalib.robot (see the module docstring), in the
+    machine's axes, refused where the command line refuses."""
+    import itertools
+
+    from ..robot import fk as robot_fk
+    from ..robot import ik as robot_ik
+    from ..robot import singularity_measures
+
+    if not steps > 0:
+        raise _Refused(f"--eps-steps must be positive, got {steps:g}")
+    if not 0 < steps * machine.step_deg < 90:
+        raise _Refused("--eps-deg must be positive and below 90 degrees")
+    eps = math.radians(steps * machine.step_deg)
+    fr = machine.frame
+    P = fr.to_thesis(point)
+    th = robot_ik(machine.robot, P, backend="numpy")
+    t1, t2 = singularity_measures(machine.robot, P)
+    if not (t1 > 1e-9 and t2 > 1e-9):
+        raise _Refused(f"point {point} is at a singularity")
+    corners = np.array(list(itertools.product((1.0, -1.0), repeat=3)))
+    Pc, ok = robot_fk(machine.robot, th + eps * corners, reference=np.broadcast_to(P, (8, 3)), invalid="nan",
+                      backend="numpy")
+    if not ok.all():
+        raise _Refused(f"point {point}: a corner of the input box cannot assemble")
+    d = np.abs(Pc - P).max(axis=0)
+    dx, dy, dz = fr.axes_from_thesis(list(d))
+    return {"dx": float(dx), "dy": float(dy), "dz": float(dz),
+            "overall": float(np.max(np.linalg.norm(Pc - P, axis=1)))}
 
 
 def _built_fk(G: dict, theta_deg, deviation, reference) -> dict:
@@ -250,7 +362,135 @@ def generate(n: int = 1000, seed: int = 2026) -> list[dict]:
             opts = {"center": None, "grid": [3, 3, 3], "eps_deg": list(casestudy.EPS_INTERVAL_DEG)}
             cases.append(_case("level2", [G, [5.0, 5.0, 5.0], [0.1, -0.2, 0.1], opts]))
     cases += _tolerance_cases(np.random.default_rng(seed + 1), scale)
+    cases += _klipper_cases(np.random.default_rng(seed + 2), scale)
     return cases
+
+
+def _klipper_cfg(rng) -> dict:
+    """A random rotary delta: Klipper's example scaled, its steppers' arms and angles often
+    different, each endstop where its arm is 0.5-0.9 rad up above the build centre."""
+    k = float(rng.uniform(0.5, 2.0))
+    cfg = {"SR": float(rng.uniform(15, 60)) * k, "SH": float(rng.uniform(380, 440)) * k,
+           "ua": [170.0 * k] * 3, "la": [320.0 * k] * 3, "angle": [None] * 3, "pe": None}
+    if rng.random() < 0.5:      # a built robot: each stepper its own
+        cfg["ua"] = [float(v) for v in 170.0 * k * rng.uniform(0.97, 1.03, 3)]
+        cfg["la"] = [float(v) for v in 320.0 * k * rng.uniform(0.97, 1.03, 3)]
+        cfg["angle"] = [float(a + rng.uniform(-3, 3)) for a in (30.0, 150.0, 270.0)]
+    s = rng.uniform(0.5, 0.9, 3)
+    cfg["pe"] = [cfg["SH"] + a * math.sin(t) - math.sqrt(b * b - (cfg["SR"] + a * math.cos(t)) ** 2)
+                 for a, b, t in zip(cfg["ua"], cfg["la"], s)]
+    return cfg
+
+
+def _klipper_text(rng, cfg, bad: str | None = None) -> str:
+    """A Klipper configuration of ``cfg`` in one of the forms Klipper reads (sections in any
+    order, comments, continuation lines, '=' or ':', the step as step_distance or as
+    gear_ratio with microsteps, defaults taken from stepper_a, a SAVE_CONFIG block), or with
+    one defect ``bad`` (:data:`_KLIPPER_BAD`)."""
+    sep = ": " if rng.random() < 0.7 else " = "
+    steps = []
+    for _ in range(3):
+        if rng.random() < 0.5:
+            steps.append(["step_distance" + sep + repr(float(2 * math.pi / rng.choice([3200, 6400, 12800])))])
+        else:
+            ms = int(rng.choice([8, 16, 32]))
+            steps.append(["microsteps" + sep + str(ms),
+                          "gear_ratio" + sep + f"{int(rng.integers(40, 120))}:16, {int(rng.integers(20, 60))}:16"]
+                         + (["full_steps_per_rotation" + sep + "400"] if rng.random() < 0.3 else []))
+    printer = ["[printer]", "kinematics" + sep + "rotary_delta", "max_velocity" + sep + "300",
+               "shoulder_radius" + sep + repr(cfg["SR"]), "shoulder_height" + sep + repr(cfg["SH"])]
+    stp = []
+    for i, name in enumerate(("stepper_a", "stepper_b", "stepper_c")):
+        body = [f"[{name}]", "step_pin" + sep + f"PA{i}  # the pin", *steps[i]]
+        if i == 0 or cfg["ua"][i] != cfg["ua"][0] or rng.random() < 0.3:
+            body.append("upper_arm_length" + sep + repr(cfg["ua"][i]))
+        if i == 0 or cfg["la"][i] != cfg["la"][0] or rng.random() < 0.3:
+            body.append("lower_arm_length" + sep + repr(cfg["la"][i]))
+        body.append("position_endstop" + sep + repr(cfg["pe"][i]))
+        if cfg["angle"][i] is not None:
+            body.append("angle" + sep + repr(cfg["angle"][i]))
+        stp.append(body)
+    other = [["[extruder]", "step_pin: PB1", "rotation_distance: 22.6", "heater_pin: PB2"],
+             ["[gcode_macro START]", "gcode:", "    G28", "    G1 Z10 ; up"], ["[mcu]", "serial: /dev/ttyACM0"]]
+    blocks = [printer, *stp, *other]
+    order = rng.permutation(len(blocks))
+    text = "\n\n".join("\n".join(blocks[j]) for j in order) + "\n"
+    if rng.random() < 0.2:
+        text += ("\n#*# <---------------------- SAVE_CONFIG ---------------------->\n#*# DO NOT EDIT THIS BLOCK OR "
+                 f"BELOW. The contents are auto-generated.\n#*#\n#*# [printer]\n"
+                 f"#*# shoulder_height = {cfg['SH'] + 0.5!r}\n")
+    if bad == "not rotary":
+        text = text.replace("kinematics" + sep + "rotary_delta", "kinematics" + sep + "delta")
+    elif bad == "missing key":
+        text = text.replace("shoulder_radius" + sep + repr(cfg["SR"]) + "\n", "")
+    elif bad == "negative length":
+        text = text.replace("lower_arm_length" + sep + repr(cfg["la"][0]), "lower_arm_length" + sep + "-3")
+    elif bad == "section twice":
+        text += "\n[stepper_b]\nangle: 150\n"
+    elif bad == "not a number":
+        text = text.replace("shoulder_height" + sep + repr(cfg["SH"]), "shoulder_height" + sep + "4l2")
+    elif bad == "no step":
+        text = text.replace("\n".join(steps[2]), "dir_pin: PC2")
+    elif bad == "endstop out of reach":
+        text = text.replace("position_endstop" + sep + repr(cfg["pe"][1]), "position_endstop" + sep + "-1e4")
+    elif bad == "rods too short":
+        text = text.replace("lower_arm_length" + sep + repr(cfg["la"][0]), "lower_arm_length" + sep + "20")
+    elif bad == "binary":
+        text = text.replace("[mcu]", "[mcu]\x00")
+    return text
+
+
+#: The defects of the refused Klipper configurations.
+_KLIPPER_BAD = ("not rotary", "missing key", "negative length", "section twice", "not a number", "no step",
+                "endstop out of reach", "rods too short", "binary")
+
+
+def _klipper_cases(rng, scale: float) -> list[dict]:
+    """The Klipper cases (module docstring): configurations, then fk, ik and the error."""
+    from ..firmware import klipper
+
+    cases: list[dict] = []
+    count = {k: max(1, math.ceil(v * scale)) for k, v in KLIPPER_KINDS.items()}
+    for j in range(count["klipperConfig"]):
+        cfg = _klipper_cfg(rng)
+        bad = _KLIPPER_BAD[(j // 3) % len(_KLIPPER_BAD)] if j % 3 == 2 else None
+        cases.append(_case("klipperConfig", [_klipper_text(rng, cfg, bad)]))
+
+    def valid():
+        while True:
+            text = _klipper_text(rng, _klipper_cfg(rng))
+            try:
+                return text, klipper.parse(text)
+            except DeltaError:  # (a drawn robot that cannot assemble: draw again)
+                continue
+
+    def reachable(m):
+        while True:
+            s = rng.uniform(-0.5, 0.9, 3)
+            Pm, ok = fk(m.robot, m.frame.angles_to_thesis(s), invalid="nan")
+            if ok:
+                return [float(v) for v in m.frame.from_thesis(Pm)]
+
+    for j in range(count["klipperFk"]):
+        text, m = valid()
+        lim = 175 if j % 8 == 4 else 60    # wide angles: some cannot assemble
+        theta = [float(t) for t in rng.uniform(-lim, lim, 3)]
+        if j % 8 == 0:
+            theta[1] = 400.0                 # refused by the command line
+        cases.append(_case("klipperFk", [text, theta]))
+    for j in range(count["klipperIk"]):
+        text, m = valid()
+        P = reachable(m)
+        if j % 8 == 7:   # outside the workspace
+            P = [P[0] * 5.0, P[1], P[2]]
+        cases.append(_case("klipperIk", [text, P]))
+    for j in range(count["klipperError"]):
+        text, m = valid()
+        P = reachable(m)
+        steps = float(rng.choice([1.0, 2.0, 0.5, 10.0])) if j % 10 else float(rng.choice([0.0, -1.0]))
+        cases.append(_case("klipperError", [text, P, steps]))
+    return cases
+
 
 
 def _tolerance_cases(rng, scale: float) -> list[dict]:
@@ -312,6 +552,32 @@ def _check_outside(case: dict, point) -> str | None:
     return None
 
 
+def _nested(val, exp, rel: float, where: str) -> str | None:
+    """None when ``val`` matches ``exp``: the same keys and lengths, equal strings and
+    booleans, numbers within ``rel`` of max(|number|, 1); else where they differ."""
+    if isinstance(exp, dict):
+        if not isinstance(val, dict) or set(val) != set(exp):
+            return f"{where or 'answer'}: keys {sorted(val) if isinstance(val, dict) else val} vs {sorted(exp)}"
+        for k in exp:
+            bad = _nested(val[k], exp[k], rel, f"{where}.{k}" if where else k)
+            if bad:
+                return bad
+        return None
+    if isinstance(exp, list):
+        if not isinstance(val, list) or len(val) != len(exp):
+            return f"{where}: {val} vs {exp}"
+        for i, (a, b) in enumerate(zip(val, exp)):
+            bad = _nested(a, b, rel, f"{where}[{i}]")
+            if bad:
+                return bad
+        return None
+    if isinstance(exp, (bool, str)) or exp is None:
+        return None if val == exp else f"{where}: {val!r} vs {exp!r}"
+    if not isinstance(val, (int, float)) or isinstance(val, bool):
+        return f"{where}: {val!r} vs {exp!r}"
+    return None if abs(val - exp) <= rel * max(abs(exp), 1.0) else f"{where}: {val!r} vs {exp!r}"
+
+
 def agree(case: dict, got: dict) -> str | None:
     """None when the port's result ``got`` (``{"value": json}`` or ``{"error": message}``)
     agrees with deltalib's answer in ``case``; else a line saying how it does not.
@@ -331,6 +597,20 @@ def agree(case: dict, got: dict) -> str | None:
     if "error" in got:
         return f"the port refuses ({got['error']}) but deltalib answers {case['expect']}"
     exp, val = case["expect"], got["value"]
+    if fn == "klipperConfig":
+        return _nested(val, exp, tol[fn], "")
+    if fn in ("klipperFk", "klipperIk"):
+        key = "point" if fn == "klipperFk" else "theta_deg"
+        if set(val) != {key}:
+            return f"keys {sorted(val)} differ from deltalib's {[key]}"
+        scale = max(abs(v) for v in exp[key])
+        err = max(_rel(a, b, scale) for a, b in zip(val[key], exp[key]))
+        return None if err <= tol[fn] else f"{key} {val[key]} vs {exp[key]}: relative {err:.2e}"
+    if fn == "klipperError":
+        if set(val) != set(exp):
+            return f"keys {sorted(val)} differ from deltalib's {sorted(exp)}"
+        err = max(_rel(val[k], exp[k], exp["overall"]) for k in exp)
+        return None if err <= tol[fn] else f"{val} vs {exp}: relative {err:.2e}"
     if set(val) != set(exp):
         return f"keys {sorted(val)} differ from deltalib's {sorted(exp)}"
     if fn in ("ik", "fk"):

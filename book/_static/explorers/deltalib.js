@@ -888,10 +888,374 @@
     return {A: A, B: B, C: C, P: P, theta: th, F: [[-SIN[0], COS[0], 0], [-SIN[1], COS[1], 0], [-SIN[2], COS[2], 0]]};
   }
 
+  // --- firmware: Klipper's rotary_delta configuration and the machine it describes -----
+  // (deltalib.firmware.klipper, deltalib.frames).  klipperConfig(text) reads the
+  // configuration as deltalib does (the same sections, defaults, refusals) and returns the
+  // robot and the machine of `deltalib import --json` ({robot, machine}, without the
+  // source's name); klipperFk, klipperIk and klipperError are `deltalib fk / ik / error
+  // --robot FILE` of the imported robot, in Klipper's frame (x, y, z mm above the bed, arm
+  // angles positive up, steppers a, b, c).  Klipper's stepper k at `angle` alpha_k is the
+  // thesis leg at phi = alpha_k + 90 degrees (c, a, b are legs 1, 2, 3), X = -y, Y = x,
+  // Z = shoulder_height - z, theta = -s.
+  var KLIPPER_ORDER = [2, 0, 1];            // the stepper of thesis leg i
+  var STEPPERS = ["stepper_a", "stepper_b", "stepper_c"];
+  var KIN_SECTIONS = {printer: 1, stepper_a: 1, stepper_b: 1, stepper_c: 1};
+  var MAX_CONFIG = 4000000;
+  function pyStrip(s) { return s.replace(/^\s+|\s+$/g, ""); }
+  function pyNumber(text, where, opts) {
+    opts = opts || {};
+    var t = pyStrip(String(text)), v;
+    if (opts.integer) {
+      if (!/^[+-]?\d+$/.test(t)) { fail("FirmwareError", where + " = '" + t + "' is not an integer"); }
+      v = parseInt(t, 10);
+    } else {
+      var finite = /^[+-]?((\d+(\.\d*)?)|(\.\d+))([eE][+-]?\d+)?$/.test(t);
+      var special = /^[+-]?(inf|infinity|nan)$/i.test(t);
+      if (!finite && !special) { fail("FirmwareError", where + " = '" + t + "' is not a number"); }
+      v = finite ? Number(t) : NaN;
+      if (!isFinite(v)) { fail("FirmwareError", where + " = '" + t + "' is not finite"); }
+    }
+    if (opts.positive && !(v > 0)) { fail("FirmwareError", where + " = '" + t + "' must be positive"); }
+    if (opts.atLeast !== undefined && v < opts.atLeast) { fail("FirmwareError", where + " = '" + t + "' must be at least " + opts.atLeast); }
+    return v;
+  }
+  function stripComment(v) {
+    var m = /\s[#;]/.exec(v);
+    return pyStrip(m ? v.slice(0, m.index) : v);
+  }
+  function klipperSections(text, source) {
+    if (typeof text !== "string") { fail("FirmwareError", source + ": a configuration is text, got " + typeof text); }
+    if (text.length > MAX_CONFIG) { fail("FirmwareError", source + " holds " + text.length + " characters, more than a configuration may"); }
+    for (var i = 0; i < text.length; i++) {
+      var ch = text.charCodeAt(i);
+      if (ch < 32 && ch !== 9 && ch !== 10 && ch !== 13 && ch !== 12 && ch !== 11) {
+        fail("FirmwareError", source + " is not text: control character " + ch + " on line " + (text.slice(0, i).split("\n").length));
+      }
+    }
+    if (text.charCodeAt(0) === 0xfeff) { text = text.slice(1); }
+    var lines = text.split(/\r\n|[\n\r\v\f\x1c\x1d\x1e\x85\u2028\u2029]/);
+    var main = [], auto = [], inAuto = false;
+    lines.forEach(function (line, k) {
+      var n = k + 1;
+      if (pyStrip(line).indexOf("#*# <") === 0 && line.indexOf("SAVE_CONFIG") >= 0) { inAuto = true; return; }
+      if (inAuto) {
+        if (line.indexOf("#*#") === 0) {
+          var body = line.charAt(3) === " " ? line.slice(4) : line.slice(3);
+          if (auto.length || pyStrip(body).charAt(0) === "[") { auto.push([n, body]); }
+        }
+        return;
+      }
+      main.push([n, line]);
+    });
+    var out = {};
+    readLines(main, out, source, false);
+    if (auto.length) { readLines(auto, out, source, true); }
+    return out;
+  }
+  function readLines(lines, out, source, override) {
+    var seen = {}, section = null, key = null;
+    lines.forEach(function (item) {
+      var n = item[0], raw = item[1], stripped = pyStrip(raw);
+      if (!stripped || stripped.charAt(0) === "#" || stripped.charAt(0) === ";") { return; }
+      if ((raw.charAt(0) === " " || raw.charAt(0) === "\t") && key !== null && section !== null) {
+        var prev = out[section][key];
+        out[section][key] = [pyStrip(prev[0] + "\n" + stripComment(raw)), prev[1]];
+        return;
+      }
+      var m = /^\[(.+)\]\s*(?:[#;].*)?$/.exec(stripped);
+      if (m) {
+        section = pyStrip(m[1]); key = null;
+        if (Object.prototype.hasOwnProperty.call(seen, section) && KIN_SECTIONS[section]) {
+          fail("FirmwareError", source + ": section [" + section + "] is given twice (lines " + seen[section] + " and " + n + ")");
+        }
+        if (!Object.prototype.hasOwnProperty.call(seen, section)) { seen[section] = n; }
+        if (!Object.prototype.hasOwnProperty.call(out, section)) { out[section] = {}; }
+        return;
+      }
+      m = /^([^:=\s][^:=]*?)\s*[:=]\s*(.*)$/.exec(stripped);
+      if (!m) { fail("FirmwareError", source + ": line " + n + " is not 'key: value': " + stripped.slice(0, 60)); }
+      if (section === null) { fail("FirmwareError", source + ": line " + n + ": option '" + m[1] + "' before any [section]"); }
+      key = pyStrip(m[1]).toLowerCase();
+      var value = m[2] ? stripComment(m[2]) : "";
+      if (Object.prototype.hasOwnProperty.call(out[section], key) && !override && KIN_SECTIONS[section]) {
+        fail("FirmwareError", source + ": [" + section + "] key " + key + " is given twice (lines " + out[section][key][1] + " and " + n + ")");
+      }
+      out[section][key] = [value, n];
+    });
+  }
+  function has(o, k) { return o && Object.prototype.hasOwnProperty.call(o, k); }
+  function secGet(secs, section, key, source, dflt, opts) {
+    if (has(secs[section], key)) {
+      var v = secs[section][key];
+      return pyNumber(v[0], source + ": [" + section + "] " + key + " (line " + v[1] + ")", opts);
+    }
+    return dflt;
+  }
+  function stepDeg(secs, section, source) {
+    var s = secs[section] || {}, where = source + ": [" + section + "]";
+    if (has(s, "rotation_distance")) { fail("FirmwareError", where + " rotation_distance is not valid for a rotary_delta stepper: give gear_ratio"); }
+    if (has(s, "gear_ratio") && has(s, "step_distance")) { fail("FirmwareError", where + " gives both gear_ratio and step_distance: give one"); }
+    if (has(s, "gear_ratio")) {
+      var text = s.gear_ratio[0], ratio = 1.0;
+      if (!pyStrip(text)) { fail("FirmwareError", where + " gear_ratio is empty"); }
+      text.split(",").forEach(function (pair) {
+        var parts = pair.split(":");
+        if (parts.length !== 2) { fail("FirmwareError", where + " gear_ratio = '" + text + "' must be 'teeth:teeth' pairs separated by commas"); }
+        var g1 = pyNumber(parts[0], where + " gear_ratio term", {positive: true});
+        var g2 = pyNumber(parts[1], where + " gear_ratio term", {positive: true});
+        ratio *= g1 / g2;
+      });
+      if (!has(s, "microsteps")) { fail("FirmwareError", where + " is missing the key microsteps (required with gear_ratio)"); }
+      var ms = pyNumber(s.microsteps[0], where + " microsteps", {integer: true, atLeast: 1});
+      var fs = 200;
+      if (has(s, "full_steps_per_rotation")) {
+        fs = pyNumber(s.full_steps_per_rotation[0], where + " full_steps_per_rotation", {integer: true, atLeast: 1});
+        if (fs % 4) { fail("FirmwareError", where + " full_steps_per_rotation = " + fs + " must be a multiple of 4"); }
+      }
+      var step = 360.0 / (fs * ms * ratio);
+      if (!(isFinite(step) && step > 0)) { fail("FirmwareError", where + " gear_ratio = '" + text + "' gives no finite step angle"); }
+      return step;
+    }
+    if (has(s, "step_distance")) { return pyNumber(s.step_distance[0], where + " step_distance", {positive: true}) * RAD; }
+    fail("FirmwareError", where + " is missing the key gear_ratio (with microsteps; or the older step_distance in radians)");
+  }
+  function mod360(x) { var m = x % 360.0; return m < 0 ? m + 360.0 : m + 0.0; }
+  // A machine: legs in thesis order with D = A - c (base joint less the platform offset),
+  // the arm plane's u and w (= z: Klipper's arms turn in vertical planes), a, b, theta0;
+  // phi per leg, R, r; the frame's height; the firmware's data per stepper.
+  function machineOf(p) {
+    var legs = [], size = 0;
+    for (var i = 0; i < 3; i++) {
+      var phi = p.phiDeg[i] * DEG, c = Math.cos(phi), s = Math.sin(phi);
+      var nom = [0.0, 120.0, 240.0].indexOf(p.phiDeg[i]);
+      if (nom >= 0) { c = COS[nom]; s = SIN[nom]; }    // exact at the nominal angles (robot.cos_sin)
+      legs.push({phi: phi, c: c, s: s, a: p.a[i], b: p.b[i], R: p.R, r: p.r,
+                 D: [(p.R - p.r) * c, (p.R - p.r) * s, 0.0], u: [c, s, 0.0], w: [0.0, 0.0, 1.0]});
+      size = Math.max(size, p.R, p.a[i], p.b[i], p.r);
+    }
+    return {legs: legs, height: p.height, size: size, nominal: p.nominal, p: p};
+  }
+  function legTheta(L, P, out) {           // deltalib.robot._roots for each leg; 0 or the bad leg
+    for (var i = 0; i < L.length; i++) {
+      var l = L[i];
+      var dx = P[0] - l.D[0], dy = P[1] - l.D[1], dz = P[2] - l.D[2];
+      var u = dx * l.u[0] + dy * l.u[1] + dz * l.u[2], w = dx * l.w[0] + dy * l.w[1] + dz * l.w[2];
+      var v = -dx * l.u[1] + dy * l.u[0];
+      var Gq = u * u + v * v + w * w + (l.a * l.a - l.b * l.b), Ec = 2.0 * l.a * u, Fc = 2.0 * l.a * w;
+      var D = Ec * Ec + Fc * Fc - Gq * Gq, scale = Ec * Ec + Fc * Fc;
+      var sqrtD = Math.sqrt(D > 0.0 ? D : 0.0), q = Fc + (Fc >= 0.0 ? sqrtD : -sqrtD);
+      var ta = q / (Gq + Ec);
+      if (isNaN(ta)) { ta = Infinity; }
+      var tb = q === 0.0 ? Fc / (Gq + Ec) : (Gq - Ec) / q;
+      var t = Math.abs(ta) < Math.abs(tb) ? ta : tb;
+      if (!(D >= -1e-12 * Math.max(scale, 1e-300) && isFinite(t))) { return i + 1; }
+      out[i] = 2.0 * Math.atan(t);
+    }
+    return 0;
+  }
+  function legCentres(L, th, S) {          // sphere centres and radii, 4 numbers a leg
+    for (var i = 0; i < 3; i++) {
+      var l = L[i], cs = Math.cos(th[i]), sn = Math.sin(th[i]);
+      S[4 * i] = l.D[0] + l.a * (cs * l.u[0] + sn * l.w[0]);
+      S[4 * i + 1] = l.D[1] + l.a * (cs * l.u[1] + sn * l.w[1]);
+      S[4 * i + 2] = l.D[2] + l.a * (cs * l.u[2] + sn * l.w[2]);
+      S[4 * i + 3] = l.b;
+    }
+  }
+  var _S = new Float64Array(12);
+  function machineFkThesis(m, th, ref, out) {
+    if (m.nominal) { return fkRad(m.p.g, th[0], th[1], th[2], out, ref ? null : null) === 0; }
+    legCentres(m.legs, th, _S);
+    return threeSpheres(_S, 0, 4, 8, ref, out);
+  }
+  function toThesis(m, p) { return [-p[1], p[0], m.height - p[2]]; }
+  function fromThesis(m, P) { return [P[1] + 0.0, -P[0] + 0.0, m.height - P[2]]; }
+  function anglesToThesis(s) { return [-s[2], -s[0], -s[1]]; }
+  function anglesFromThesis(t) { return [-t[1], -t[2], -t[0]]; }
+  function klipperParse(text) {
+    var source = "klipper config";
+    var secs = klipperSections(text, source);
+    var includes = Object.keys(secs).some(function (k) { return k.toLowerCase().indexOf("include") === 0; });
+    var hint = includes ? " (the file has [include ...], which is not followed: paste the included file's sections into one)" : "";
+    if (!has(secs, "printer")) { fail("FirmwareError", source + " has no [printer] section" + hint); }
+    if (!has(secs.printer, "kinematics")) { fail("FirmwareError", source + ": [printer] is missing the key kinematics" + hint); }
+    var kin = pyStrip(secs.printer.kinematics[0]);
+    if (kin !== "rotary_delta") { fail("FirmwareError", source + ": [printer] kinematics = '" + kin + "' is not rotary_delta"); }
+    ["shoulder_radius", "shoulder_height"].forEach(function (k) {
+      if (!has(secs.printer, k)) { fail("FirmwareError", source + ": [printer] is missing the required key " + k + hint); }
+    });
+    var SR = secGet(secs, "printer", "shoulder_radius", source, null, {positive: true});
+    var SH = secGet(secs, "printer", "shoulder_height", source, null, {positive: true});
+    STEPPERS.forEach(function (st) { if (!has(secs, st)) { fail("FirmwareError", source + " has no [" + st + "] section" + hint); } });
+    ["upper_arm_length", "lower_arm_length", "position_endstop"].forEach(function (k) {
+      if (!has(secs.stepper_a, k)) { fail("FirmwareError", source + ": [stepper_a] is missing the required key " + k + hint); }
+    });
+    var ua = secGet(secs, "stepper_a", "upper_arm_length", source, null, {positive: true});
+    var la = secGet(secs, "stepper_a", "lower_arm_length", source, null, {positive: true});
+    var pea = secGet(secs, "stepper_a", "position_endstop", source, null, {});
+    var arms = [], rods = [], angles = [], pes = [], steps = [];
+    STEPPERS.forEach(function (st, k) {
+      arms.push(secGet(secs, st, "upper_arm_length", source, ua, {positive: true}));
+      rods.push(secGet(secs, st, "lower_arm_length", source, la, {positive: true}));
+      angles.push(secGet(secs, st, "angle", source, [30.0, 150.0, 270.0][k], {}));
+      pes.push(secGet(secs, st, "position_endstop", source, pea, {}));
+      steps.push(stepDeg(secs, st, source));
+    });
+    var minZ = secGet(secs, "printer", "minimum_z_position", source, 0.0, {});
+    if (has(secs.printer, "minimum_z_position") && minZ > Math.min.apply(null, pes)) {
+      fail("FirmwareError", source + ": [printer] minimum_z_position = " + minZ + " is above the lowest position_endstop");
+    }
+    var r = SR, R = SR + r;
+    var a = KLIPPER_ORDER.map(function (k) { return arms[k]; }), b = KLIPPER_ORDER.map(function (k) { return rods[k]; });
+    var phiDeg = KLIPPER_ORDER.map(function (k) { return mod360(angles[k] + 90.0); });
+    // deltalib.robot's checks of a robot: the lengths' range and ratio, the size, assembly
+    var lengths = [R, r].concat(a, b), longest = Math.max.apply(null, lengths);
+    lengths.forEach(function (x) {
+      if (!(x >= 1e-300 && x <= 1e300)) { fail("FirmwareError", source + ": robot parameter " + g6(x) + " is outside the accepted range of a length"); }
+      if (x < 1e-8 * longest) { fail("FirmwareError", source + ": robot parameter " + g6(x) + " is less than 1e-8 times the longest length"); }
+    });
+    if (longest >= Math.pow(2, 64)) { fail("FirmwareError", source + ": the robot's largest length " + g6(longest) + " is too large to compute in its unit"); }
+    var nominal = phiDeg[0] === 0.0 && phiDeg[1] === 120.0 && phiDeg[2] === 240.0 && a[0] === a[1] && a[1] === a[2] &&
+                  b[0] === b[1] && b[1] === b[2];
+    var p = {R: R, r: r, a: a, b: b, phiDeg: phiDeg, height: SH, nominal: nominal,
+             steps: steps, pes: pes, minZ: minZ, g: nominal ? {a: a[0], b: b[0], R: R, r: r} : null};
+    var m = machineOf(p), home = [0, 0, 0];
+    if (!machineFkThesis(m, [0, 0, 0], null, home)) {
+      fail("FirmwareError", source + ": robot cannot assemble at theta = 0: the legs' spheres do not meet");
+    }
+    if (nominal) { var reach = R + a[0] - r; home = [0.0, 0.0, Math.sqrt(b[0] * b[0] - reach * reach)]; }
+    m.home = home;
+    for (var k = 0; k < 3; k++) {           // each arm reaches the centre at its endstop
+      if (legTheta([m.legs[KLIPPER_ORDER.indexOf(k)]], toThesis(m, [0.0, 0.0, pes[k]]), [0])) {
+        fail("FirmwareError", source + ": [" + STEPPERS[k] + "] position_endstop = " + pes[k] + ": the arm of " + STEPPERS[k] +
+             " cannot reach the build centre at that height");
+      }
+    }
+    return m;
+  }
+  function machineJson(m) {
+    var p = m.p, legs = [];
+    for (var i = 0; i < 3; i++) {
+      legs.push({R: p.R, phi_deg: p.phiDeg[i], h: 0.0, tilt_radial_deg: 0.0, tilt_vertical_deg: 0.0, a: p.a[i], theta0_deg: 0.0,
+                 b: p.b[i], r: p.r, psi_deg: p.phiDeg[i], hp: 0.0});
+    }
+    return {robot: {unit: "mm", frame: "klipper", legs: legs, home: m.home.slice()},
+            machine: {frame: {name: "klipper", height: m.height, actuators: ["a", "b", "c"], legs_of_actuators: [2, 3, 1]},
+                      firmware: {step_deg: p.steps.slice(), position_endstop: p.pes.slice(), minimum_z_position: p.minZ},
+                      home: fromThesis(m, m.home), step_deg: Math.max.apply(null, p.steps)}};
+  }
+  function klipperConfig(text) { return machineJson(klipperParse(text)); }
+  function machineIkChecked(m, P) {
+    var th = [0, 0, 0];
+    var leg = m.nominal ? ikRad(m.p.g, P[0], P[1], P[2], th, null) : legTheta(m.legs, P, th);
+    if (leg) { fail("UnreachableError", "point " + list(fromThesis(m, P)) + " is outside the workspace: leg " + leg + " cannot reach it"); }
+    return th;
+  }
+  function klipperFk(text, thetaDeg) {
+    var m = klipperParse(text);
+    var s = triple(thetaDeg, "theta_deg", "the arm angles of steppers a, b, c in degrees");
+    if (Math.max.apply(null, s.map(Math.abs)) > 360) { fail("InputError", "theta_deg values must be within -360..360 degrees"); }
+    var th = anglesToThesis(s.map(function (t) { return t * DEG; })), P = [0, 0, 0];
+    if (!machineFkThesis(m, th, null, P)) { fail("AssemblyError", "theta = " + list(s) + " deg: the legs' spheres do not meet"); }
+    return {point: fromThesis(m, P)};
+  }
+  function klipperIk(text, point) {
+    var m = klipperParse(text);
+    var P = toThesis(m, triple(point, "point", "x, y, z in Klipper's frame"));
+    return {theta_deg: anglesFromThesis(machineIkChecked(m, P)).map(function (t) { return t * RAD; })};
+  }
+  // the geometric error model at P (thesis frame) for eps (rad): FK at the eight corners,
+  // each in the assembly mode nearest P; [dx, dy, dz, overall] of the thesis axes or null
+  var _c = [0, 0, 0];
+  function machineErrorAt(m, P, th, eps, out) {
+    if (m.nominal) { return errorFrom(m.p.g, P[0], P[1], P[2], th, eps, out); }
+    var mx = 0, my = 0, mz = 0, mo = 0;
+    for (var c = 0; c < 8; c++) {
+      var s = CORNERS[c];
+      if (!machineFkThesis(m, [th[0] + eps * s[0], th[1] + eps * s[1], th[2] + eps * s[2]], P, _c)) { return false; }
+      var ex = Math.abs(_c[0] - P[0]), ey = Math.abs(_c[1] - P[1]), ez = Math.abs(_c[2] - P[2]);
+      mx = Math.max(mx, ex); my = Math.max(my, ey); mz = Math.max(mz, ez); mo = Math.max(mo, Math.sqrt(ex * ex + ey * ey + ez * ez));
+    }
+    out[0] = mx; out[1] = my; out[2] = mz; out[3] = mo;
+    return true;
+  }
+  function machineSingular(m, P, th) {     // 0 regular, 1 type I, 2 type II; measures
+    var L = m.legs, n = [], dth = [0, 0, 0];
+    for (var i = 0; i < 3; i++) {
+      var l = L[i], cs = Math.cos(th[i]), sn = Math.sin(th[i]);
+      var arm = [cs * l.u[0] + sn * l.w[0], cs * l.u[1] + sn * l.w[1], cs * l.u[2] + sn * l.w[2]];
+      var tan = [-sn * l.u[0] + cs * l.w[0], -sn * l.u[1] + cs * l.w[1], -sn * l.u[2] + cs * l.w[2]];
+      var v = [(P[0] - l.D[0] - l.a * arm[0]) / l.b, (P[1] - l.D[1] - l.a * arm[1]) / l.b, (P[2] - l.D[2] - l.a * arm[2]) / l.b];
+      n.push(v);
+      dth[i] = l.a * dot(v, tan) / l.a;
+    }
+    var det = dot(n[0], cross(n[1], n[2]));
+    return {type1: Math.min(Math.abs(dth[0]), Math.abs(dth[1]), Math.abs(dth[2])), type2: Math.abs(det), det: det, dth: dth};
+  }
+  function klipperError(text, point, steps) {
+    var m = klipperParse(text);
+    var P = toThesis(m, triple(point, "point", "x, y, z in Klipper's frame"));
+    if (typeof steps !== "number" || !isFinite(steps) || !(steps > 0)) { fail("InputError", "--eps-steps must be positive, got " + steps); }
+    var eps = checkEpsDeg(steps * Math.max.apply(null, m.p.steps)) * DEG;
+    var th = machineIkChecked(m, P);
+    var sg = machineSingular(m, P, th);
+    if (!(sg.type1 > SINGULAR_TOL) || !(sg.type2 > SINGULAR_TOL)) { fail("SingularityError", "point " + list(point) + " is at a singularity"); }
+    var e = [0, 0, 0, 0];
+    if (!machineErrorAt(m, P, th, eps, e)) { fail("AssemblyError", "point " + list(point) + ": a corner of the input box cannot assemble"); }
+    return {dx: e[1], dy: e[0], dz: e[2], overall: e[3]};   // Klipper's x is the thesis's y
+  }
+  // Klipper's boundary checks (deltalib.firmware.klipper.limits): max_xy, min_z, max_z, limit_z
+  function klipperLimits(m) {
+    var p = m.p, ends = [], armZ = [];
+    for (var k = 0; k < 3; k++) {
+      var leg = KLIPPER_ORDER.indexOf(k), th = [0];
+      legTheta([m.legs[leg]], toThesis(m, [0.0, 0.0, p.pes[k]]), th);
+      var s = -th[0];
+      ends.push(s * RAD);
+      armZ.push(p.height + p.a[leg] * Math.sin(s) - p.b[leg]);
+    }
+    var SR = p.R - p.r;
+    return {max_xy: Math.min(Math.min.apply(null, p.a.map(function (a) { return SR + a; })),
+                             Math.min.apply(null, p.b.map(function (b) { return b - SR; }))),
+            min_z: p.minZ, max_z: Math.min.apply(null, p.pes), limit_z: Math.min.apply(null, armZ), endstop_deg: ends};
+  }
+  // a map over the plane z (Klipper's frame) of the machine: "error" (log10 overall error at
+  // eps, mm) or "usable" (2 usable: both singularity measures above the margins 0.1, 0.3,
+  // 1 reachable only), on an n x n grid over [-hw, hw]^2; rows are y
+  function machineMap(m, z, n, which, eps, hw) {
+    var xs = Array.from(linspace(-hw, hw, n)), rows = [], valid = 0, th = [0, 0, 0], e = [0, 0, 0, 0];
+    var home = m.home, th0 = [0, 0, 0];
+    legTheta(m.legs, home, th0);
+    var s0 = machineSingular(m, home, th0), sgn = s0.dth.map(Math.sign), dsg = Math.sign(s0.det);
+    for (var iy = 0; iy < n; iy++) {
+      var row = new Array(n);
+      for (var ix = 0; ix < n; ix++) {
+        var P = toThesis(m, [xs[ix], xs[iy], z]), v = null;
+        if (legTheta(m.legs, P, th) === 0) {
+          var sg = machineSingular(m, P, th);
+          var regular = sg.type1 > SINGULAR_TOL && sg.type2 > SINGULAR_TOL;
+          if (which === "usable") {
+            var same = sg.dth.every(function (d, i) { return Math.sign(d) === sgn[i]; }) && Math.sign(sg.det) === dsg;
+            v = regular && same && sg.type1 >= 0.1 && sg.type2 >= 0.3 ? 2 : 1;
+          } else if (regular && machineErrorAt(m, P, th, eps, e)) {
+            v = Math.log10(e[3]);
+          }
+        }
+        if (v !== null && isFinite(v)) { valid++; } else { v = null; }
+        row[ix] = v;
+      }
+      rows.push(row);
+    }
+    return {x: xs, y: xs.slice(), z: rows, valid: valid};
+  }
+
   var api = {
     ik: ik, fk: fk, workspace: workspace, stiffness: stiffness, error: error, level2: level2,
     builtFk: builtFk, tolerance: tolerance,
+    klipperConfig: klipperConfig, klipperFk: klipperFk, klipperIk: klipperIk, klipperError: klipperError,
     internal: {
+      klipperParse: klipperParse, klipperLimits: klipperLimits, machineMap: machineMap, machineToThesis: toThesis,
+      machineFromThesis: fromThesis,
       geometry: geometry, home: home, level2Prepare: level2Prepare, level2Solve: level2Solve, planeMap: planeMap, section: section,
       planeHalfWidth: planeHalfWidth, robotPoints: robotPoints, boxCheck: boxCheck, h: hLeg,
       brentq: brentq, linspace: linspace, GRID: GRID, EPS_INTERVAL_DEG: EPS_INTERVAL_DEG
