@@ -1,5 +1,5 @@
 # Table of contents (Jupyter Book 1.x). Only these files are built.
-# The chapters are numbered 1-9 (figures, tables and exercises are numbered by them,
+# The chapters are numbered (figures, tables and exercises are numbered by them,
 # Fig. 2.3 is the third figure of chapter 2); equations keep the thesis's numbers.
 format: jb-book
 root: book/intro
@@ -19,6 +19,7 @@ parts:
       - file: notebooks/07_interval_validation
       - file: notebooks/08_tolerances
       - file: notebooks/09_design_atlas
+      - file: notebooks/11_real_machines
   - caption: Reference
     chapters:
       - file: book/notation

@@ -18,6 +18,9 @@ with JavaScript disabled the page shows the chapter's static figures and a note 
 * :func:`level2` (chapter 5): the error curves f_i(eps) and eps_d over G, the box and targets.
 * :func:`tolerance` (chapter 8): the worst-case pose error of a built robot at P over the
   tolerance box (every vertex) beside the linear estimate, over a, b, R, r, P, T, A and eps.
+* :func:`firmware` (chapter 11): a pasted Klipper ``rotary_delta`` configuration, read in
+  the page, and its accuracy at K steps or its reachable and usable region on a plane z of
+  Klipper's frame, with Klipper's own limits (lengths in mm there).
 
 (The folder is ``book/_static/explorers``, not ``book/_static/deltalib``: Sphinx applies the
 book's ``exclude_patterns``, among them ``deltalib/**``, to the static files it copies.)
@@ -47,10 +50,10 @@ from pathlib import Path
 from .. import casestudy
 from .figures import PAGE_LOADER_JS
 
-__all__ = ["kinematics", "stiffness", "error", "level2", "tolerance", "explorer_html", "widget_esm", "live",
-           "ExplorerWidget"]
+__all__ = ["kinematics", "stiffness", "error", "level2", "tolerance", "firmware", "explorer_html", "widget_esm",
+           "live", "ExplorerWidget"]
 
-_KINDS = ("kinematics", "stiffness", "error", "level2", "tolerance")
+_KINDS = ("kinematics", "stiffness", "error", "level2", "tolerance", "firmware")
 
 # After the page's load event: plotly.js (deltalib.book.figures.PAGE_LOADER_JS, once per
 # page, shared with the figures), then the port and the explorers, then every explorer of
@@ -101,7 +104,7 @@ class _ExplorerHTML:
 def explorer_html(kind: str, config: dict | None = None, *, static: str = "../_static/") -> str:
     """The markup of one explorer: its root element and the loader script.
 
-    ``kind``: one of ``kinematics, stiffness, error, level2, tolerance``; ``config``: defaults for its
+    ``kind``: one of ``kinematics, stiffness, error, level2, tolerance, firmware``; ``config``: defaults for its
     controls (JSON-ready; see ``DEFAULTS`` in ``explorers.js``); ``static``: the book's
     ``_static`` folder relative to the page, used only where Sphinx's script tag is missing.
     """
@@ -320,3 +323,22 @@ def tolerance(geometry=None, *, point=(5.0, -5.0, 75.0), tol_length: float = 0.0
     cfg.update(_lengths(x=point[0], y=point[1], z=point[2], tol_length=tol_length,
                         tol_angle_deg=tol_angle_deg, eps_deg=eps_deg))
     return _explorer("tolerance", cfg)
+
+
+def firmware(config: str | None = None, *, example: str = "example", z: float = 60.0, steps: float = 1.0,
+             map: str = "error", n: int = 61):
+    """The paste-your-configuration explorer (chapter 11): a Klipper ``rotary_delta``
+    configuration (``config``, its text; default the ``example`` one: "example", Klipper's
+    example rotary delta, or "geared"), read in the page as ``deltalib import`` reads it, and
+    on the plane ``z`` (mm above the bed, Klipper's frame) its overall error at ``steps``
+    steps of its step angle (``map="error"``) or its reachable and usable region
+    (``"usable"``), on an n x n grid, with Klipper's own limits."""
+    if example not in ("example", "geared"):
+        raise ValueError(f"example {example!r}: choose 'example' or 'geared'")
+    if map not in ("error", "usable"):
+        raise ValueError(f"map {map!r}: choose 'error' or 'usable'")
+    cfg = _lengths(z=z, steps=steps)
+    cfg.update(example=example, map=map, n=int(n))
+    if config is not None:
+        cfg["config"] = str(config)
+    return _explorer("firmware", cfg)

@@ -461,3 +461,143 @@ def test_maps_agree_with_deltalib(which, server, browser):
     rel = np.abs(vals[ok] - ref[ok]) / np.abs(ref[ok])
     print(f"\nmap {which}: {int(ok.sum())} points, largest relative difference {rel.max():.2e}")
     assert rel.max() <= tol
+
+
+# --- the paste-your-configuration explorer (chapter 11) ---------------------------------
+FIRMWARE_PAGE = "notebooks/11_real_machines"
+_SECOND = """[printer]
+kinematics: rotary_delta
+shoulder_radius: 25
+shoulder_height: 350
+[stepper_a]
+gear_ratio: 80:20
+microsteps: 16
+position_endstop: 210
+upper_arm_length: 140
+lower_arm_length: 260
+[stepper_b]
+gear_ratio: 80:20
+microsteps: 16
+lower_arm_length: 262
+angle: 148
+[stepper_c]
+gear_ratio: 80:20
+microsteps: 16
+"""
+
+# Set the explorer's text box (or a control) and wait for the redraw.
+_TYPE = """async ([sel, name, value]) => {
+  const root = document.querySelector(sel);
+  const gd = root.querySelector('.deltalib-explorer-graph');
+  const el = root.querySelector(`[name="${name}"]`);
+  const state = """ + _STATE + """;
+  const before = state(gd);
+  const ms = await new Promise((resolve, reject) => {
+    const timer = setTimeout(() => reject(new Error('no plotly_afterplot within 10 s')), 10000);
+    let t0;
+    gd.once('plotly_afterplot', () => { clearTimeout(timer); resolve(performance.now() - t0); });
+    t0 = performance.now();
+    el.value = value;
+    el.dispatchEvent(new Event('input', {bubbles: true}));
+  });
+  const heat = gd.data[0];
+  return {ms, changed: state(gd) !== before, message: root.querySelector('.deltalib-message').textContent,
+          title: (gd.layout.title || {}).text, text: root.querySelector('textarea').value,
+          x: heat.x, y: heat.y, z: heat.z, edge: gd.data[1].x.length};
+}"""
+
+
+def _klipper_numbers(text):
+    from deltalib.firmware import klipper
+
+    m = klipper.parse(text)
+    return m, klipper.limits(m)
+
+
+@pytest.mark.parametrize("scheme", ["http", "file"])
+@_in_browser_thread
+def test_firmware_explorer_reads_pasted_configurations(scheme, server, browser):
+    """Two configurations pasted (Klipper's example, then another with a gear ratio and a
+    stepper off its angle), the other example chosen, a configuration Klipper rejects: each
+    read as deltalib reads it (Klipper's limits in the message), the map redrawn; the
+    accuracy map's values are deltalib's geometric model at those points."""
+    import numpy as np
+
+    from deltalib.robot import fk as robot_fk
+    from deltalib.robot import ik as robot_ik
+
+    p = _Page(browser, _url(server, scheme, FIRMWARE_PAGE))
+    page = p.page
+    try:
+        sel = _mounted(page, "firmware")
+        names = {c["name"] for c in _controls(page, sel)}
+        assert names == {"example", "z", "steps", "map"}, names
+        assert page.locator(sel + " textarea[name=config]").count() == 1
+        assert page.locator(f'{sel} label[for="{page.locator(sel + " textarea").get_attribute("id")}"]').count() == 1
+        times = []
+        first = page.locator(sel + " textarea").input_value()
+        for text in (first, _SECOND):
+            r = page.evaluate(_TYPE, [sel, "config", text + ("\n# again\n" if text is first else "")])
+            times.append(r["ms"])
+            m, lim = _klipper_numbers(text)
+            assert f"max_xy {lim.max_xy:.1f} mm" in r["message"], r["message"]
+            assert f"one step {m.step_deg:.4g}" in r["message"] or f"one step {m.step_deg:.4}" in r["message"], r["message"]
+            assert r["edge"] > 0, "Klipper's limit not drawn"
+            # the map's values: deltalib's Algorithm 1 at K = 1 step, at a few grid points
+            fr = m.frame
+            eps = np.radians(m.step_deg)
+            z = float(page.evaluate(f"() => document.querySelector('{sel}').__deltalibExplorer.values.z"))
+            checked = 0
+            for iy in range(0, len(r["y"]), 7):
+                for ix in range(0, len(r["x"]), 7):
+                    v = r["z"][iy][ix]
+                    if v is None:
+                        continue
+                    P = fr.to_thesis([r["x"][ix], r["y"][iy], z])
+                    th = robot_ik(m.robot, P, backend="numpy")
+                    corners = np.array([[sx, sy, sz] for sx in (1, -1) for sy in (1, -1) for sz in (1, -1)], float)
+                    Pc = robot_fk(m.robot, th + eps * corners, reference=np.broadcast_to(P, (8, 3)), backend="numpy")
+                    want = np.max(np.linalg.norm(Pc - P, axis=1))
+                    assert 10 ** v == pytest.approx(want, rel=1e-6), (r["x"][ix], r["y"][iy], z)
+                    checked += 1
+            assert checked > 10
+        # the other example: its text in the box, its machine read
+        r = page.evaluate(_DRIVE, [sel, "example", "geared", True])
+        assert r["changed"]
+        text = page.locator(sel + " textarea").input_value()
+        assert "geared" in text
+        m, lim = _klipper_numbers(text)
+        assert f"max_xy {lim.max_xy:.1f} mm" in r["message"], r["message"]
+        # the sliders and the map
+        for name, value in (("z", 120.0), ("steps", 4.0)):
+            r = page.evaluate(_DRIVE, [sel, name, value, False])
+            assert r["changed"], name
+            times.append(r["ms"])
+        r = page.evaluate(_DRIVE, [sel, "map", "usable", True])
+        assert r["changed"] and "usable" in r["message"], r["message"]
+        # a configuration Klipper rejects: said, nothing drawn
+        bad = page.evaluate(_TYPE, [sel, "config", text.replace("kinematics: rotary_delta", "kinematics: delta")])
+        assert "not rotary_delta" in bad["message"], bad["message"]
+        assert not bad["x"] and bad["edge"] == 0
+        bad = page.evaluate(_TYPE, [sel, "config", text.replace("upper_arm_length: 130", "upper_arm_length: -130")])
+        assert "upper_arm_length" in bad["message"] and "positive" in bad["message"], bad["message"]
+    finally:
+        p.close()
+    assert not p.problems, f"{FIRMWARE_PAGE} ({scheme}):\n  " + "\n  ".join(p.problems)
+    LATENCIES[f"firmware ({scheme})"] = times
+    med = statistics.median(times)
+    print(f"\nfirmware explorer ({scheme}): input -> plotly_afterplot over {len(times)} changes: median {med:.1f} ms, "
+          f"max {max(times):.1f} ms (target: median <= 150 ms)")
+    assert med <= BREAKAGE * 150.0
+
+
+@_in_browser_thread
+def test_firmware_explorer_without_javascript(server, browser):
+    p = _Page(browser, _url(server, "http", FIRMWARE_PAGE), javascript=False)
+    try:
+        root = p.page.locator('.deltalib-explorer[data-explorer="firmware"]')
+        assert root.count() == 1 and root.get_attribute("hidden") is not None
+        assert "needs JavaScript" in p.page.locator("body").inner_text()
+        assert p.page.locator(".deltalib-plotly").count() > 0
+    finally:
+        p.close()

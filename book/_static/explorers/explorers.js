@@ -3,10 +3,11 @@
  * window.deltalibExplorers with mount(element) and mountAll().
  *
  * An explorer is an element of class "deltalib-explorer" with data-explorer = kinematics,
- * stiffness, error, level2 or tolerance (and optional data-config, JSON of default values).  mount()
- * builds its controls (one labelled <input> per parameter, its name the parameter's, its
- * value and unit shown beside it), a message line, a line saying which model and grid it
- * uses, and one plotly graph.  Every input event schedules one redraw per animation frame
+ * stiffness, error, level2, tolerance or firmware (and optional data-config, JSON of default
+ * values).  mount() builds its controls (one labelled <input> per parameter, its name the
+ * parameter's, its value and unit shown beside it; a <textarea> for a pasted
+ * configuration), a message line, a line saying which model and grid it uses, and one
+ * plotly graph.  Every input event schedules one redraw per animation frame
  * (the latest values win); a redraw computes in the page and calls Plotly.react on the same
  * graph div, with a fixed uirevision so that the camera, zoom and legend state stay.  A
  * geometry that cannot assemble or a point outside the workspace is reported in the
@@ -72,6 +73,19 @@
     form.style.cssText = "display:flex;flex-wrap:wrap;gap:0.3em 1.2em;align-items:center;margin:0.4em 0;";
     spec.controls.forEach(function (c) {
       var cid = id + "-" + c.name;
+      if (c.text) {              // a text box (a pasted configuration): redraws as it is edited
+        var tw = el("div", {"class": "deltalib-text"});
+        tw.style.cssText = "flex-basis:100%;display:flex;flex-direction:column;gap:0.2em;";
+        tw.appendChild(el("label", {"for": cid}, c.label));
+        var ta = el("textarea", {name: c.name, id: cid, rows: String(c.rows || 10), spellcheck: "false"});
+        ta.value = c.value;
+        ta.style.cssText = "width:100%;font-family:monospace;font-size:90%;";
+        tw.appendChild(ta);
+        form.appendChild(tw);
+        c.input = ta;
+        ta.addEventListener("input", function () { self.read(); self.schedule(); });
+        return;
+      }
       if (c.options) {
         var fs = el("fieldset", {"class": "deltalib-choice"});
         fs.style.cssText = "border:none;padding:0;margin:0;display:flex;flex-wrap:wrap;gap:0.2em 0.8em;align-items:center;";
@@ -123,7 +137,9 @@
   Explorer.prototype.read = function () {
     var self = this;
     this.spec.controls.forEach(function (c) {
-      if (c.options) {
+      if (c.text) {
+        self.values[c.name] = c.input.value;
+      } else if (c.options) {
         var on = self.root.querySelector("input[name='" + c.name + "']:checked");
         self.values[c.name] = on ? on.value : c.value;
       } else {
@@ -147,7 +163,9 @@
     this.spec.controls.forEach(function (c) {
       var v = values[c.name];
       if (v === undefined || v === null || v === self.values[c.name]) { return; }
-      if (c.options) {
+      if (c.text) {
+        c.input.value = String(v); moved = true;
+      } else if (c.options) {
         var on = self.root.querySelector("input[name='" + c.name + "'][value='" + String(v) + "']");
         if (on) { on.checked = true; moved = true; }
       } else if (isFinite(Number(v))) {
@@ -155,6 +173,13 @@
       }
     });
     if (moved) { this.read(); this.schedule(); }
+  };
+  // set one control's value without a redraw (a spec updating a control it owns)
+  Explorer.prototype.setValue = function (name, value) {
+    var self = this;
+    this.spec.controls.forEach(function (c) {
+      if (c.name === name && c.input) { c.input.value = String(value); self.values[name] = value; }
+    });
   };
   Explorer.prototype.destroy = function () {
     this.destroyed = true;
@@ -520,14 +545,131 @@
     };
   }
 
-  var SPECS = {kinematics: kinematicsSpec, stiffness: function (c) { return mapSpec(c, "stiffness"); },
+  // --- a pasted Klipper configuration: its workspace and accuracy (chapter 11) -----------
+  // The configuration is read by the port (deltalib.js klipperConfig, held to deltalib's
+  // import); the map is over a plane z = const of Klipper's frame (mm above the bed): the
+  // log10 of the geometric model's overall error at K steps of the configuration's step
+  // angle, or where the machine reaches (1) and where it is usable (2: both singularity
+  // measures at least chapter 6's margins, 0.1 and 0.3, and the working and assembly modes
+  // of home).  Klipper's own boundary at that height (max_xy, tapered above limit_z) is
+  // drawn over it.
+  var KLIPPER_EXAMPLES = {
+    example: "# Klipper's config/example-rotary-delta.cfg (its kinematics)\n[printer]\nkinematics: rotary_delta\n" +
+             "shoulder_radius: 33.900\nshoulder_height: 412.900\n\n[stepper_a]\nstep_distance: 0.001963495\n" +
+             "position_endstop: 252\nupper_arm_length: 170.000\nlower_arm_length: 320.000\n\n[stepper_b]\n" +
+             "step_distance: 0.001963495\n\n[stepper_c]\nstep_distance: 0.001963495\n",
+    geared: "# a geared rotary delta, stepper b off its angle and with a longer arm\n[printer]\nkinematics: rotary_delta\n" +
+            "shoulder_radius: 40\nshoulder_height: 330\n\n[stepper_a]\nmicrosteps: 16\ngear_ratio: 60:20\n" +
+            "position_endstop: 200\nupper_arm_length: 130\nlower_arm_length: 280\n\n[stepper_b]\nmicrosteps: 16\n" +
+            "gear_ratio: 60:20\nangle: 151.5\nupper_arm_length: 132\n\n[stepper_c]\nmicrosteps: 16\ngear_ratio: 60:20\n"
+  };
+  function firmwareSpec(cfg) {
+    var n = cfg.n || 61, memo = {text: null, machine: null, error: null, example: null};
+    var start = cfg.config || KLIPPER_EXAMPLES[cfg.example || "example"];
+    function layout(title, ext) {
+      return {title: {text: title, font: {size: 13}}, height: 560, margin: {l: 60, r: 20, t: 60, b: 50},
+              showlegend: true, legend: {orientation: "h", x: 0, y: -0.12},
+              xaxis: {title: {text: "x (mm, Klipper's frame)"}, range: ext ? [-ext, ext] : undefined},
+              yaxis: {title: {text: "y (mm)"}, scaleanchor: "x", scaleratio: 1, range: ext ? [-ext, ext] : undefined}};
+    }
+    function machine(text) {
+      if (memo.text !== text) {
+        memo.text = text; memo.machine = null; memo.error = null;
+        try {
+          var m = I.klipperParse(text);
+          memo.machine = {m: m, limits: I.klipperLimits(m), json: D.klipperConfig(text)};
+        } catch (e) { memo.error = e.message; }
+      }
+      if (memo.error) { throw new Error(memo.error); }
+      return memo.machine;
+    }
+    return {
+      title: "Your machine: paste a Klipper rotary_delta configuration",
+      model: "Klipper's rotary_delta read as deltalib import reads it (the port, held to deltalib on the book's test " +
+             "cases); on an " + n + " x " + n + " grid of the plane z (mm above the bed): the geometric model's overall error " +
+             "(Algorithm 1) at K steps of the configuration's step angle, or the reachable and the usable region (margins " +
+             "0.1 and 0.3 of chapter 6); Klipper's own boundary (max_xy, tapered above limit_z) in red.",
+      height: 560,
+      controls: [
+        {name: "config", label: "printer.cfg ([printer] and [stepper_a|b|c]; other sections are ignored)", text: true,
+         value: start, rows: 12},
+        {name: "example", label: "start from", value: cfg.example || "example",
+         options: [["example", "Klipper's example"], ["geared", "a geared machine, stepper b off"]]},
+        {name: "z", label: "plane z", unit: "mm", min: -100, max: 450, step: 1, value: cfg.z === undefined ? 60 : cfg.z},
+        {name: "steps", label: "error K", unit: "steps", min: 0.5, max: 10, step: 0.5, value: cfg.steps || 1},
+        {name: "map", label: "map", value: cfg.map || "error",
+         options: [["error", "accuracy (log10 error)"], ["usable", "reachable / usable"]]}
+      ],
+      empty: function (v, why) {
+        return {data: [{type: "heatmap", x: [], y: [], z: [], colorscale: "Viridis", name: "map"},
+                       {type: "scatter", mode: "lines", x: [], y: [], name: "Klipper's limit"}],
+                layout: layout("nothing to draw: " + why)};
+      },
+      figure: function (v, ex) {
+        if (v.example !== memo.example) {          // an example chosen: its text in the box
+          if (memo.example !== null) { ex.setValue("config", KLIPPER_EXAMPLES[v.example]); v.config = KLIPPER_EXAMPLES[v.example]; }
+          memo.example = v.example;
+        }
+        var mm = machine(v.config), m = mm.m, lim = mm.limits, js = mm.json;
+        var step = js.machine.step_deg, eps = v.steps * step * Math.PI / 180;
+        var reach = Math.max.apply(null, m.legs.map(function (l) { return l.R + l.a + l.b; }));
+        var hw = Math.max(1.25 * lim.max_xy, 0.6 * reach);
+        var map = I.machineMap(m, v.z, n, v.map === "usable" ? "usable" : "error", eps, hw);
+        var rmax = v.z > lim.limit_z ? Math.min(lim.max_xy, lim.max_z - v.z) : lim.max_xy;
+        var allowed = v.z >= lim.min_z && v.z <= lim.max_z && rmax > 0;
+        var circ = {x: [], y: []};
+        if (allowed) {
+          for (var k = 0; k <= 120; k++) { var t = 2 * Math.PI * k / 120; circ.x.push(rmax * Math.cos(t)); circ.y.push(rmax * Math.sin(t)); }
+        }
+        var trace = v.map === "usable"
+          ? {type: "heatmap", x: map.x, y: map.y, z: map.z, zmin: 1, zmax: 2, name: "map", showscale: false,
+             colorscale: [[0, "#c6dbef"], [0.5, "#c6dbef"], [0.5, "#2171b5"], [1, "#2171b5"]],
+             hovertemplate: "x=%{x:.1f}<br>y=%{y:.1f}<br>%{z}: 1 reachable, 2 usable<extra></extra>"}
+          : {type: "heatmap", x: map.x, y: map.y, z: map.z, colorscale: "Viridis", zsmooth: "fast", name: "map",
+             colorbar: {title: {text: "log10 error (mm)", side: "right"}},
+             hovertemplate: "x=%{x:.1f}<br>y=%{y:.1f}<br>log10 error=%{z:.3f}<extra></extra>"};
+        var edge = {type: "scatter", mode: "lines", x: circ.x, y: circ.y, name: "Klipper's limit at this z",
+                    line: {color: "crimson", width: 2, dash: "dot"}, hoverinfo: "skip"};
+        // the numbers inside Klipper's limit at this height
+        var inside = 0, vals = [], usable = 0, reachable = 0;
+        for (var iy = 0; iy < n; iy++) {
+          for (var ix = 0; ix < n; ix++) {
+            var val = map.z[iy][ix];
+            if (val !== null) { reachable++; if (val === 2) { usable++; } }
+            if (allowed && map.x[ix] * map.x[ix] + map.y[iy] * map.y[iy] <= rmax * rmax) {
+              inside++;
+              if (val !== null && v.map !== "usable") { vals.push(Math.pow(10, val)); }
+            }
+          }
+        }
+        var msg = "Klipper: max_xy " + lim.max_xy.toFixed(1) + " mm, z " + lim.min_z.toFixed(0) + " to " + lim.max_z.toFixed(1) +
+                  " mm (tapered above " + lim.limit_z.toFixed(1) + "); one step " + step.toPrecision(4) + " deg; ";
+        if (v.map === "usable") {
+          msg += map.valid.toLocaleString("en") + " of " + (n * n).toLocaleString("en") + " points reachable, " + usable.toLocaleString("en") +
+                 " usable at z = " + v.z.toFixed(0) + " mm";
+        } else if (vals.length) {
+          vals.sort(function (p, q) { return p - q; });
+          msg += "inside Klipper's limit the error at " + v.steps + " step(s) is " + vals[Math.floor(vals.length / 2)].toPrecision(3) +
+                 " mm (median), up to " + vals[vals.length - 1].toPrecision(3) + " mm";
+        } else {
+          msg += "Klipper allows no move at z = " + v.z.toFixed(0) + " mm";
+        }
+        var title = (v.map === "usable" ? "Reachable and usable" : "Overall error at " + v.steps + " step(s)") +
+                    " on z = " + v.z.toFixed(0) + " mm above the bed (Klipper's frame)";
+        return {data: [trace, edge], layout: layout(title, hw), message: msg, timed: true};
+      }
+    };
+  }
+
+  var SPECS = {firmware: firmwareSpec, kinematics: kinematicsSpec, stiffness: function (c) { return mapSpec(c, "stiffness"); },
                error: function (c) { return mapSpec(c, "error"); }, level2: level2Spec, tolerance: toleranceSpec};
   var DEFAULTS = {
     kinematics: {a: 30, b: 70, R: 20, r: 10, x: 12, y: -8, z: 63.4},
     stiffness: {a: 30, b: 70, R: 20, r: 10, z: 67, k: 1, n: 100},
     error: {a: 30, b: 70, R: 20, r: 10, z: 67, eps_deg: 0.062, n: 100},
     level2: {a: 39.9863, b: 79.9235, R: 10.0166, r: 9.9834, box: [40, 40, 30], targets: [0.175, 0.175, 0.2], grid: [20, 20, 10]},
-    tolerance: {a: 39.99, b: 79.92, R: 10.02, r: 9.98, x: 5, y: -5, z: 75, tol_length: 0.01, tol_angle_deg: 0.01, eps_deg: 0.02}
+    tolerance: {a: 39.99, b: 79.92, R: 10.02, r: 9.98, x: 5, y: -5, z: 75, tol_length: 0.01, tol_angle_deg: 0.01, eps_deg: 0.02},
+    firmware: {example: "example", z: 60, steps: 1, map: "error", n: 61}
   };
 
   function mount(elm, options) {
