@@ -16,6 +16,10 @@
  *   level2(G, box, accuracy, {center, grid, eps_deg}) -> {eps_d_deg, roots_deg, axis, notes, model}
  *   builtFk(G, theta_deg, deviation, reference) -> {point}      (deltalib.tolerance.built_fk)
  *   tolerance(G, P, tol_length, tol_angle_deg, eps_deg) -> {linear, worst_case, vertices}
+ *   klipperConfig(text)     -> {robot, machine}  (deltalib import --format klipper --json)
+ *   klipperFk(text, theta_deg), klipperIk(text, point), klipperError(text, point, steps)
+ *                           -> deltalib fk / ik / error --robot FILE of the imported robot,
+ *                              in Klipper's frame (mm above the bed, arm angles positive up)
  *
  * builtFk: the robot built with per-leg a_i, b_i, R_i, r_i and base joints rotated by
  * dphi_i (deltalib.tolerance): deviation is q of deltalib.tolerance.PARAMETERS (18 values,
