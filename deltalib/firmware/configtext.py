@@ -77,6 +77,8 @@ def number(text: str, where: str, *, positive: bool = False, integer: bool = Fal
     t = text.strip()
     if integer:
         try:
+            if "_" in t:
+                raise ValueError(t)
             v = int(t, 10)
         except ValueError:
             raise FirmwareError(f"{where} = {t!r:.60} is not an integer") from None

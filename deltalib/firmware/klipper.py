@@ -49,14 +49,14 @@ import numpy as np
 
 from ..errors import DeltaError
 from ..frames import Frame
-from ..geometry import PHI
-from ..robot import Robot, degrees, ik
+from ..robot import Robot, degrees
 from . import fit as _fit
 from .configtext import check_text, number, read_text
 from .machine import Firmware, FirmwareError, Machine, in_mm, preimage
 
 __all__ = ["parse", "read", "sections", "export", "limits", "Limits", "Export", "STEPPERS",
-           "DEFAULT_ANGLES_DEG", "KINEMATIC_SECTIONS", "parameters"]
+           "DEFAULT_ANGLES_DEG", "KINEMATIC_SECTIONS", "parameters", "inexpressible", "lowest_on_axis",
+           "DEFAULT_STEP_DEG"]
 
 STEPPERS = ("stepper_a", "stepper_b", "stepper_c")
 DEFAULT_ANGLES_DEG = (30.0, 150.0, 270.0)

@@ -560,7 +560,7 @@
              "step_distance: 0.001963495\n\n[stepper_c]\nstep_distance: 0.001963495\n",
     geared: "# a geared rotary delta, stepper b off its angle and with a longer arm\n[printer]\nkinematics: rotary_delta\n" +
             "shoulder_radius: 40\nshoulder_height: 330\n\n[stepper_a]\nmicrosteps: 16\ngear_ratio: 60:20\n" +
-            "position_endstop: 200\nupper_arm_length: 130\nlower_arm_length: 280\n\n[stepper_b]\nmicrosteps: 16\n" +
+            "position_endstop: 170\nupper_arm_length: 130\nlower_arm_length: 280\n\n[stepper_b]\nmicrosteps: 16\n" +
             "gear_ratio: 60:20\nangle: 151.5\nupper_arm_length: 132\n\n[stepper_c]\nmicrosteps: 16\ngear_ratio: 60:20\n"
   };
   function firmwareSpec(cfg) {
