@@ -81,8 +81,11 @@ def cmd_export(args):
     out = {"format": args.format, "config": res.text, "exact": res.exact, "notes": list(res.notes),
            "error_max_mm": res.error_max, "error_rms_mm": res.error_rms, "points": res.points,
            "out": args.out}
-    text = (f"wrote {args.out}" + ("" if res.exact else f" (nearest configuration: misses by up to "
-                                                      f"{res.error_max:.4g} mm)")) if args.out else res.text.rstrip("\n")
+    if args.out is None:
+        text = res.text.rstrip("\n")
+    else:
+        text = f"wrote {args.out}" + ("" if res.exact else
+                                      f" (nearest configuration: misses by up to {res.error_max:.4g} mm)")
     return out, text
 
 

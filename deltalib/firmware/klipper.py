@@ -543,9 +543,9 @@ def export(machine: Machine, *, shoulder_height: float | None = None) -> Export:
     out = _reread(params, best, fw, machine)
     notes.append(f"Klipper's rotary_delta cannot express this robot's {'; '.join(problems)}")
     notes.append(f"wrote the nearest Klipper configuration (least squares over {len(sample.points)} workspace "
-                 f"poses with chapter 6's singularity margins, type I >= 0.1 and type II >= 0.3): Klipper driving the robot with it misses by up to "
-                 f"{e1[0]:.4g} mm (rms {e1[1]:.4g} mm) over those poses; the plain projection would miss by "
-                 f"{e0[0]:.4g} mm")
+                 "poses with chapter 6's singularity margins, type I >= 0.1 and type II >= 0.3): Klipper "
+                 f"driving the robot with it misses by up to {e1[0]:.4g} mm (rms {e1[1]:.4g} mm) over those "
+                 f"poses; the plain projection would miss by {e0[0]:.4g} mm")
     return Export(_text(params, machine), False, tuple(notes), e1[0], e1[1], len(sample.points), out)
 
 

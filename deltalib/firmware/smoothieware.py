@@ -236,9 +236,9 @@ def export(machine: Machine, *, z_offset: float | None = None):
         exact, npts = False, len(sample.points)
         notes.append(f"Smoothieware's rotary delta cannot express this robot's {'; '.join(problems)}")
         notes.append(f"wrote the nearest Smoothieware configuration (least squares over {npts} workspace poses "
-                     f"with chapter 6's singularity margins, type I >= 0.1 and type II >= 0.3): Smoothieware driving the robot with it misses by up to "
-                     f"{e1[0]:.4g} mm (rms {e1[1]:.4g} mm) over those poses; the plain projection would miss "
-                     f"by {e0[0]:.4g} mm")
+                     "with chapter 6's singularity margins, type I >= 0.1 and type II >= 0.3): Smoothieware "
+                     f"driving the robot with it misses by up to {e1[0]:.4g} mm (rms {e1[1]:.4g} mm) over those "
+                     f"poses; the plain projection would miss by {e0[0]:.4g} mm")
     keys = _keys(best, height, mirror, steps, tool, ee)
     out = parse(_text(keys, machine), source=machine.source or "export")
     out = out.replace(name=machine.name, notes=())
