@@ -38,12 +38,9 @@ The Klipper cases (``seed + 2``, last) hold the port's reading of a pasted confi
 and ``machine``, the source's name left out), ``klipperFk(text, theta_deg)``,
 ``klipperIk(text, point)`` and ``klipperError(text, point, steps)`` are ``deltalib fk / ik
 / error --robot FILE`` (``--eps-steps``) of the imported robot, in Klipper's frame.  The
-configurations are random rotary deltas (per-stepper arms and angles among them, comments,
-continuation lines, a SAVE_CONFIG block, the two ways of stating the step) and refusals of
-every class (:func:`_klipper_text`).  The error of a built robot (steppers off their default
-angles or with unequal arms) is Algorithm 1 with deltalib.robot's forward kinematics at the
-eight corners of the input box, each in the mode of the commanded point (what
-:func:`deltalib.accuracy.geometric_error` computes for a drawing).
+configurations are random rotary deltas (per-stepper arms and angles among them, so built
+robots too; comments, continuation lines, a SAVE_CONFIG block, the two ways of stating the
+step) and refusals of every class (:func:`_klipper_text`).
 
 :func:`tolerances` states the agreement required of the port, and :func:`agree` applies
 it; both are shared by the browser test and the unit test of this module.
@@ -197,40 +194,7 @@ def _klipper_in(fn, text, rest, tmp, klipper, save_machine) -> dict:
     if fn == "klipperIk":
         return _run_cli(["ik", "--robot", str(path), "--point", join(rest[0])])
     point, steps = rest
-    if m.robot.is_nominal:
-        return _run_cli(["error", "--robot", str(path), "--point", join(point), "--eps-steps", repr(float(steps))])
-    return _built_error(m, point, steps)
-
-
-def _built_error(machine, point, steps) -> dict:
-    """Algorithm 1 for a built robot with deltalib.robot (see the module docstring), in the
-    machine's axes, refused where the command line refuses."""
-    import itertools
-
-    from ..robot import fk as robot_fk
-    from ..robot import ik as robot_ik
-    from ..robot import singularity_measures
-
-    if not steps > 0:
-        raise _Refused(f"--eps-steps must be positive, got {steps:g}")
-    if not 0 < steps * machine.step_deg < 90:
-        raise _Refused("--eps-deg must be positive and below 90 degrees")
-    eps = math.radians(steps * machine.step_deg)
-    fr = machine.frame
-    P = fr.to_thesis(point)
-    th = robot_ik(machine.robot, P, backend="numpy")
-    t1, t2 = singularity_measures(machine.robot, P)
-    if not (t1 > 1e-9 and t2 > 1e-9):
-        raise _Refused(f"point {point} is at a singularity")
-    corners = np.array(list(itertools.product((1.0, -1.0), repeat=3)))
-    Pc, ok = robot_fk(machine.robot, th + eps * corners, reference=np.broadcast_to(P, (8, 3)), invalid="nan",
-                      backend="numpy")
-    if not ok.all():
-        raise _Refused(f"point {point}: a corner of the input box cannot assemble")
-    d = np.abs(Pc - P).max(axis=0)
-    dx, dy, dz = fr.axes_from_thesis(list(d))
-    return {"dx": float(dx), "dy": float(dy), "dz": float(dz),
-            "overall": float(np.max(np.linalg.norm(Pc - P, axis=1)))}
+    return _run_cli(["error", "--robot", str(path), "--point", join(point), "--eps-steps", repr(float(steps))])
 
 
 def _built_fk(G: dict, theta_deg, deviation, reference) -> dict:
