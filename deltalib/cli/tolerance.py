@@ -9,7 +9,7 @@ from functools import partial
 
 from .. import tolerance as tl
 from .common import (CLIError, StageProgress, _fmt, add_geometry, add_memory_limit, int_triple,
-                     number, positive_triple, robot_of, triple)
+                     machine_io, number, positive_triple, robot_of, triple)
 
 __all__ = ["register", "cmd_tolerance", "parse_costs"]
 
@@ -76,8 +76,11 @@ def cmd_tolerance(args):
     if args.cost is not None and not args.allocate:
         raise CLIError("--cost goes with --allocate")
     costs = parse_costs(args.cost) if args.cost is not None else None
-    robot = robot_of(args)
+    robot, io = robot_of(args), machine_io(args)  # typed and printed in the robot's frame
     g = robot.drawing if robot.is_nominal else robot
+    shown_point, shown_box, shown_grid = args.point, args.box, args.grid
+    args.point, args.box, args.center = io.point(args.point), io.axes(args.box), io.point(args.center)
+    args.grid, args.accuracy = io.axes(args.grid), io.axes(args.accuracy)
     tol = tl.tolerance_vector(args.tol_length, math.radians(args.tol_angle_deg), math.radians(args.eps_deg),
                               tol_height=args.tol_height, tol_tilt_rad=math.radians(args.tol_tilt_deg),
                               tol_platform_angle_rad=math.radians(args.tol_platform_angle_deg))
@@ -94,18 +97,21 @@ def cmd_tolerance(args):
     mc, cert = res["monte_carlo"], res["certified"]
     wc = res["worst_case"]
 
+    ax = io.errors  # dx, dy, dz along the robot's axes
+
     def mc_dict(m):
-        return {**m.estimate.as_dict(), "samples": m.samples,
-                "quantiles": {str(p): q.as_dict() for p, q in m.quantiles.items()}}
+        return {**ax(m.estimate.as_dict()), "samples": m.samples,
+                "quantiles": {str(p): ax(q.as_dict()) for p, q in m.quantiles.items()}}
 
     found = {k: max(getattr(wc, k), getattr(cert.lower, k)) for k in _KEYS}
-    gap = {k: (getattr(cert.upper, k) / found[k] - 1.0) if found[k] > 0 else None for k in _KEYS}
-    out = {"linear": res["linear"].as_dict(), "worst_case": wc.as_dict(), "monte_carlo": mc_dict(mc),
-           "certified": {**cert.upper.as_dict(), "lower": cert.lower.as_dict(),
+    gap = ax({k: (getattr(cert.upper, k) / found[k] - 1.0) if found[k] > 0 else None for k in _KEYS})
+    out = {"linear": ax(res["linear"].as_dict()), "worst_case": ax(wc.as_dict()), "monte_carlo": mc_dict(mc),
+           "certified": {**ax(cert.upper.as_dict()), "lower": ax(cert.lower.as_dict()),
                          "converged": cert.converged, "n_boxes": cert.n_boxes, "gap": gap,
                          "covers": "the raw errors, every parameter class"}}
-    where = (f"point {', '.join(_fmt(v) for v in args.point)}" if args.point is not None else
-             f"box {', '.join(_fmt(v) for v in args.box)} ({'x'.join(str(k) for k in grid)} grid)")
+    where = (f"point {', '.join(_fmt(v) for v in shown_point)}" if shown_point is not None else
+             f"box {', '.join(_fmt(v) for v in shown_box)} "
+             f"({'x'.join(str(k) for k in (io.axes(grid) if shown_grid is None else shown_grid))} grid)")
     lines = [f"largest errors over the tolerance box at the {where}:",
              f"{'estimator':<24} {'dx':>11} {'dy':>11} {'dz':>11} {'overall':>11}"]
 
@@ -126,7 +132,7 @@ def cmd_tolerance(args):
                      "raise --max-boxes to tighten it)")
     if args.after_homing:
         h = res["after_homing"]
-        out["after_homing"] = {"linear": h["linear"].as_dict(), "worst_case": h["worst_case"].as_dict(),
+        out["after_homing"] = {"linear": ax(h["linear"].as_dict()), "worst_case": ax(h["worst_case"].as_dict()),
                                "monte_carlo": mc_dict(h["monte_carlo"]), "certified": None}
         lines.append("after homing (the error at home, theta = 0, subtracted; no certified bound):")
         table([("linear (first order)", out["after_homing"]["linear"]),
@@ -138,12 +144,13 @@ def cmd_tolerance(args):
                   tol_height=args.tol_height, tol_tilt_rad=math.radians(args.tol_tilt_deg),
                   tol_platform_angle_rad=math.radians(args.tol_platform_angle_deg))
         allow = tl.allowable_length(g, args.accuracy, **kw)
-        out["allowable"] = {"tol_length": allow.tol_length, "axis": allow.axis}
-        lines.append(f"allowable length tolerance T_d = {_fmt(allow.tol_length)} (set by the {allow.axis} axis)")
+        out["allowable"] = {"tol_length": allow.tol_length, "axis": io.axis(allow.axis)}
+        lines.append(f"allowable length tolerance T_d = {_fmt(allow.tol_length)} (set by the "
+                     f"{io.axis(allow.axis)} axis)")
         if args.after_homing:
             ah = tl.allowable_length(g, args.accuracy, homed=True, **kw)
-            out["after_homing"]["allowable"] = {"tol_length": ah.tol_length, "axis": ah.axis}
-            lines.append(f"after homing T_d = {_fmt(ah.tol_length)} (set by the {ah.axis} axis)")
+            out["after_homing"]["allowable"] = {"tol_length": ah.tol_length, "axis": io.axis(ah.axis)}
+            lines.append(f"after homing T_d = {_fmt(ah.tol_length)} (set by the {io.axis(ah.axis)} axis)")
     if args.allocate:
         lib_costs = None if costs is None else {c: (w * math.pi / 180.0 if c in tl.ANGULAR_CLASSES else w)
                                                 for c, w in costs.items()}
@@ -155,7 +162,7 @@ def cmd_tolerance(args):
         units = _units(robot.unit)
         out["allocation"] = {c: _to_cli(c, v) for c, v in a.tolerances.items()}
         out["allocation_report"] = {
-            "units": {c: units[c] for c in a.tolerances}, "errors": dict(zip(("dx", "dy", "dz"), a.errors)),
+            "units": {c: units[c] for c in a.tolerances}, "errors": ax(dict(zip(("dx", "dy", "dz"), a.errors))),
             "after_homing": bool(args.after_homing),
             "linear": {c: _to_cli(c, v) for c, v in a.linear.items()}, "shrink": a.shrink,
             "cost": a.cost, "linear_cost": a.linear_cost, "dual_bound": a.dual_bound,
@@ -165,8 +172,9 @@ def cmd_tolerance(args):
                      + (", errors after homing" if args.after_homing else "") + "):")
         for c, v in out["allocation"].items():
             lines.append(f"  {c:<16} +/- {_fmt(v)} {units[c]}   (first order {_fmt(out['allocation_report']['linear'][c])})")
-        lines.append(f"  worst case at the allocation: dx {a.errors[0]:.6g}, dy {a.errors[1]:.6g}, "
-                     f"dz {a.errors[2]:.6g}; cost {a.cost:.6g}")
+        e = out["allocation_report"]["errors"]
+        lines.append(f"  worst case at the allocation: dx {e['dx']:.6g}, dy {e['dy']:.6g}, "
+                     f"dz {e['dz']:.6g}; cost {a.cost:.6g}")
         lines.append(f"  the first-order optimum (cost {a.linear_cost:.6g}, at most {a.linear_cost - a.dual_bound:.3g} "
                      f"above the optimum: the multipliers' dual bound {a.dual_bound:.6g}) times {a.shrink:.9g} "
                      "to meet the targets by the worst case")
