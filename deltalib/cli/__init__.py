@@ -41,10 +41,11 @@ from .common import (MAX_GRID_AXIS, MAX_GRID_POINTS, CLIError, StageProgress, _f
                      add_geometry, add_memory_limit, geometry_of, int_triple, json_text, number,
                      output_error, positive_triple, triple, triple_interval, write_output)
 
+from . import cycle as _cycle_commands
 from . import robot as _robot_commands
 
 #: Modules of further commands, each with ``register(command)`` (see :func:`build_parser`).
-COMMAND_MODULES: tuple = (_robot_commands,)
+COMMAND_MODULES: tuple = (_robot_commands, _cycle_commands)
 
 __all__ = ["main", "build_parser", "parse_args", "json_text", "write_output", "output_error",
            "CLIError", "StageProgress", "MAX_GRID_AXIS", "MAX_GRID_POINTS"]
