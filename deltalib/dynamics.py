@@ -59,8 +59,8 @@ from .geometry import Geometry, as_points
 from .robot import Robot, as_robot
 
 __all__ = [
-    "GRAVITY", "LENGTH_UNITS", "metres_per_unit", "Masses", "Motor", "Dynamics",
-    "JointMotion", "TorqueParts", "RPM",
+    "GRAVITY", "LENGTH_UNITS", "metres_per_unit", "Masses", "Motor", "Task", "Dynamics",
+    "JointMotion", "TorqueParts", "Demand", "RPM",
 ]
 
 #: Standard gravity, m/s^2; in the thesis frame (z down) the vector g = (0, 0, +GRAVITY).
@@ -186,6 +186,36 @@ class Motor:
     def limited(self) -> bool:
         """Whether a torque or a speed limit is given."""
         return self.max_torque_Nm is not None or self.max_speed_rpm is not None
+
+
+@dataclass(frozen=True)
+class Task:
+    """What the robot must do at every pose it serves, SI: move the platform at up to
+    ``speed_m_s`` in any direction while accelerating it at up to ``acceleration_m_s2`` in
+    any direction (the two independent), carrying ``payload_kg`` (None: the masses'
+    own ``payload_kg``)."""
+
+    speed_m_s: float
+    acceleration_m_s2: float
+    payload_kg: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "speed_m_s", _nonnegative("task", "speed_m_s", self.speed_m_s))
+        object.__setattr__(self, "acceleration_m_s2",
+                           _nonnegative("task", "acceleration_m_s2", self.acceleration_m_s2))
+        if self.payload_kg is not None:
+            object.__setattr__(self, "payload_kg", _nonnegative("task", "payload_kg", self.payload_kg))
+
+
+class Demand(NamedTuple):
+    """What a task asks of the motors at each pose (:meth:`Dynamics.demand`), each (..., 3)
+    per motor at the motor shaft: ``torque_Nm``, the largest |torque| over every platform
+    velocity and acceleration the task allows (exact for the model), and ``speed_rpm``, the
+    largest |speed|; ``served`` (...,): both within the motor's limits at every motor."""
+
+    torque_Nm: np.ndarray
+    speed_rpm: np.ndarray
+    served: np.ndarray
 
 
 class JointMotion(NamedTuple):
@@ -321,6 +351,58 @@ class Dynamics:
     def motor_speeds_rpm(self, points, velocity) -> np.ndarray:
         """The motor shafts' speeds, rpm (signed), for the platform velocity (m/s)."""
         return self.joint_motion(points, velocity).theta_dot * self.motor.gear / RPM
+
+    # ------------------------------------------------------------------ a task's demand
+    def demand(self, points, task: Task) -> Demand:
+        """The largest motor torque and speed a :class:`Task` needs at each pose (..., 3).
+
+        The task lets the platform move at any velocity v with |v| <= V and accelerate at
+        any a with |a| <= A, independently.  Motor i's speed is |j_i . v| gear with j_i the
+        row i of J^-1 (n_i / J_theta,ii), largest V |j_i| gear: the speed limit bounds the
+        rows of the inverse Jacobian, |j_i| <= omega_max / (gear V).  Its torque is
+        g_i . a + c_i + v^T Q_i v with g_i = I_i j_i + m J[:, i] (linear in a), c_i the
+        holding torque and Q_i the velocity-product terms of I_i theta_ddot_i (module
+        notes); over the two balls its largest magnitude is exactly
+        A |g_i| + max(|c_i + V^2 max(lambda_max(Q_i), 0)|, |c_i + V^2 min(lambda_min(Q_i), 0)|),
+        since v^T Q_i v takes every value between V^2 min(lambda_min, 0) and
+        V^2 max(lambda_max, 0) on the ball.  ``served`` compares both with the motor's
+        ``max_torque_Nm`` and ``max_speed_rpm`` (a limit not given never binds).  The task's
+        ``payload_kg`` replaces the masses' when given."""
+        if not isinstance(task, Task):
+            raise InputError(f"task must be a Task, got {type(task).__name__}")
+        dyn = self
+        if task.payload_kg is not None and task.payload_kg != self.masses.payload_kg:
+            dyn = Dynamics(self.model, self.masses.replace(payload_kg=task.payload_kg), self.motor,
+                           unit=self.unit)
+        P = as_points(points)
+        theta = _kinematics.ik(dyn.model, P)
+        fac = _kinematics.jacobian(dyn.model, P, factors=True)
+        J = fac.J * dyn.scale
+        n = fac.Jp
+        jth = np.diagonal(fac.Jtheta, axis1=-2, axis2=-1) * dyn.scale
+        r_hat, t_hat = dyn._arm_frames(theta)
+        j = n / jth[..., None]                                           # rows of J^-1, 1/m
+        g = dyn.inertia[:, None] * j + dyn.moving_kg * np.swapaxes(J, -1, -2)
+        c = dyn.torques(P)
+        a, b = dyn.a_m[:, None, None], dyn.b_m[:, None, None]
+        jj = j[..., :, None] * j[..., None, :]                           # (..., 3 legs, 3, 3)
+        M = np.eye(3) - a * t_hat[..., :, None] * j[..., None, :]       # v -> v - B_dot_i
+        Q = (a * np.einsum("...ik,...ik->...i", n, r_hat)[..., None, None] * jj
+             + np.swapaxes(M, -1, -2) @ M / b)
+        Q = Q * (dyn.inertia / jth)[..., None, None]
+        lam = np.linalg.eigvalsh(0.5 * (Q + np.swapaxes(Q, -1, -2)))
+        V2 = task.speed_m_s**2
+        hi = c + V2 * np.maximum(lam[..., -1], 0.0)
+        lo = c + V2 * np.minimum(lam[..., 0], 0.0)
+        arm = task.acceleration_m_s2 * np.linalg.norm(g, axis=-1) + np.maximum(np.abs(hi), np.abs(lo))
+        torque = arm / dyn.motor.gear
+        speed = task.speed_m_s * np.linalg.norm(j, axis=-1) * dyn.motor.gear / RPM
+        served = np.ones(P.shape[:-1], dtype=bool)
+        if dyn.motor.max_torque_Nm is not None:
+            served &= np.all(torque <= dyn.motor.max_torque_Nm, axis=-1)
+        if dyn.motor.max_speed_rpm is not None:
+            served &= np.all(speed <= dyn.motor.max_speed_rpm, axis=-1)
+        return Demand(torque, speed, served)
 
     # ------------------------------------------------------------------ mass matrices
     def joint_mass_matrix(self, points) -> np.ndarray:

@@ -12,7 +12,7 @@ import pytest
 
 from deltalib import Geometry, kinematics
 from deltalib import robot as rb
-from deltalib.dynamics import GRAVITY, Dynamics, Masses, Motor, metres_per_unit
+from deltalib.dynamics import GRAVITY, Dynamics, Masses, Motor, Task, metres_per_unit
 from deltalib.errors import DeltaError, InputError
 
 G_STAR = Geometry(a=39.9863, b=79.9235, R=10.0166, r=9.9834)
@@ -274,3 +274,68 @@ def test_a_point_outside_the_workspace_is_named():
     dyn = Dynamics(G_STAR, Masses(platform_kg=1.0), unit="cm")
     with pytest.raises(DeltaError, match="outside|unreachable"):
         dyn.static_torques([0.0, 0.0, 500.0])
+
+
+# ------------------------------------------------------------------ a task's demand
+def brute_worst(dyn: Dynamics, P, task: Task, motor_i: int, rng):
+    """The largest |torque| of one motor over |v| <= V, |a| <= A by sampling the spheres and
+    then a constrained optimiser from the best samples, on the model's torques alone."""
+    V, A = task.speed_m_s, task.acceleration_m_s2
+    u = rng.normal(size=(120, 3))
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    vs = np.vstack([np.zeros(3), V * u])
+    best, x_best = -1.0, None
+    for v in vs:
+        tau = dyn.motor_torques(np.broadcast_to(P, (len(u), 3)), np.broadcast_to(v, (len(u), 3)), A * u)
+        k = int(np.argmax(np.abs(tau[:, motor_i])))
+        if abs(tau[k, motor_i]) > best:
+            best, x_best = abs(tau[k, motor_i]), np.concatenate([v, A * u[k]])
+    from scipy.optimize import minimize
+    cons = [{"type": "ineq", "fun": lambda x: V * V - x[:3] @ x[:3]},
+            {"type": "ineq", "fun": lambda x: A * A - x[3:] @ x[3:]}]
+    res = minimize(lambda x: -abs(dyn.motor_torques(P, x[:3], x[3:])[motor_i]), x_best,
+                   constraints=cons, method="SLSQP", options={"ftol": 1e-14, "maxiter": 500})
+    return max(best, -res.fun)
+
+
+@pytest.mark.parametrize("kind", ["drawing", "built"])
+def test_the_tasks_worst_torque_is_the_largest_over_every_allowed_motion(kind):
+    rng = np.random.default_rng(21)
+    task = Task(speed_m_s=2.5, acceleration_m_s2=30.0)
+    for _ in range(2):
+        model = G_STAR if kind == "drawing" else built(rng)
+        dyn = Dynamics(model, random_masses(rng), Motor(inertia_kgm2=5e-5, gear=8),
+                       unit="cm" if kind == "drawing" else None)
+        P = rb.as_robot(model).home + rng.uniform(-15, 15, 3)
+        d = dyn.demand(P, task)
+        for i in range(3):
+            worst = brute_worst(dyn, P, task, i, rng)
+            assert worst <= d.torque_Nm[i] * (1 + 1e-10)       # nothing allowed exceeds it
+            assert worst >= d.torque_Nm[i] * (1 - 1e-7)        # and it is reached
+        # the speed: the largest |theta_dot| gear over |v| <= V, at v along row i of J^-1
+        J = kinematics.jacobian(model, P) * dyn.scale
+        Jinv = np.linalg.inv(J)
+        for i in range(3):
+            v = task.speed_m_s * Jinv[i] / np.linalg.norm(Jinv[i])
+            rpm = abs(dyn.motor_speeds_rpm(P, v)[i])
+            assert math.isclose(rpm, d.speed_rpm[i], rel_tol=1e-12)
+
+
+def test_a_task_is_served_within_the_limits_only():
+    masses = Masses(platform_kg=0.5, payload_kg=0.5, arm_kg=0.6, rod_kg=0.05)
+    P = G_STAR.home + np.array([[0, 0, 0], [15, 10, 10], [-18, 0, -12.0]])
+    task = Task(speed_m_s=3.0, acceleration_m_s2=40.0)
+    need = Dynamics(G_STAR, masses, Motor(inertia_kgm2=1e-4, gear=10), unit="cm").demand(P, task)
+    per_point = np.max(need.torque_Nm, axis=-1)
+    limit_t = float(np.sort(per_point)[1])   # enough for two of the three points
+    limit_s = float(np.max(need.speed_rpm)) * 1.01
+    dyn = Dynamics(G_STAR, masses, Motor(max_torque_Nm=limit_t, max_speed_rpm=limit_s,
+                                         inertia_kgm2=1e-4, gear=10), unit="cm")
+    served = dyn.demand(P, task).served
+    expect = np.all(need.torque_Nm <= limit_t, axis=-1)
+    assert np.array_equal(served, expect) and served.sum() == 2
+    # the task's payload replaces the masses'
+    heavier = dyn.demand(P, Task(3.0, 40.0, payload_kg=2.0))
+    assert np.all(heavier.torque_Nm > need.torque_Nm)
+    with pytest.raises(InputError, match="acceleration_m_s2 = -1 must not be negative"):
+        Task(speed_m_s=1.0, acceleration_m_s2=-1.0)
