@@ -325,6 +325,11 @@ class Dynamics:
     # ------------------------------------------------------------------ torques
     def torque_parts(self, points, velocity=None, acceleration=None) -> TorqueParts:
         """The arms' torques (N m at the arm) split as :class:`TorqueParts`."""
+        return self.motion_and_torques(points, velocity, acceleration)[1]
+
+    def motion_and_torques(self, points, velocity=None, acceleration=None):
+        """``(JointMotion, TorqueParts)`` of one pass: :meth:`joint_motion` and
+        :meth:`torque_parts` together."""
         jm = self.joint_motion(points, velocity, acceleration)
         P = np.asarray(points, float)
         acc = _vector("acceleration", acceleration, P.shape)
@@ -334,7 +339,7 @@ class Dynamics:
         g = np.array([0.0, 0.0, GRAVITY])
         arms = -GRAVITY * self.arm_moment * t_hat[..., 2]
         gravity = arms - m * np.einsum("...ji,...j->...i", jm.J, np.broadcast_to(g, P.shape))
-        return TorqueParts(inertial, gravity)
+        return jm, TorqueParts(inertial, gravity)
 
     def torques(self, points, velocity=None, acceleration=None) -> np.ndarray:
         """tau = I theta_ddot + tau_arms + J^T m (p_ddot - g), (..., 3), N m at the arm."""

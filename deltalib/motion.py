@@ -304,18 +304,30 @@ class CycleProfile:
         if not cycles or not all(isinstance(c, Cycle) for c in cycles):
             raise InputError("cycles must be one Cycle or a non-empty sequence of them")
         self.dynamics, self.cycles = dynamics, cycles
-        shots = [c.sample(samples) for c in cycles]
-        P = np.stack([s.points for s in shots])
-        v = np.stack([s.velocity for s in shots])
-        acc = np.stack([s.acceleration for s in shots])
+        first = cycles[0]
+        same = all((c.unit_m, c.scale, c.direction_deg, c.law) == (first.unit_m, first.scale, first.direction_deg,
+                                                                   first.law) for c in cycles)
+        if same:  # one shape about several centres: sampled once, moved
+            shot = first.sample(samples)
+            shift = np.asarray([c.center for c in cycles]) - np.asarray(first.center)
+            P = shot.points[None, :, :] + shift[:, None, :]
+            v = np.broadcast_to(shot.velocity, P.shape)
+            acc = np.broadcast_to(shot.acceleration, P.shape)
+            t = shot.t
+        else:
+            shots = [c.sample(samples) for c in cycles]
+            P = np.stack([s.points for s in shots])
+            v = np.stack([s.velocity for s in shots])
+            acc = np.stack([s.acceleration for s in shots])
+            t = shots[0].t
         try:
-            parts = dynamics.torque_parts(P, v, acc)
-            speed = dynamics.joint_motion(P, v).theta_dot
+            jm, parts = dynamics.motion_and_torques(P, v, acc)
+            speed = jm.theta_dot
         except DeltaError as exc:
             k = int(exc.index[0]) if getattr(exc, "index", None) else 0
             where = ", ".join(f"{x:.6g}" for x in cycles[k].center)
             raise InputError(f"the cycle about ({where}) cannot be run: {exc}") from None
-        self.t = shots[0].t
+        self.t = t
         self.points, self.inertial, self.gravity, self.speed = P, parts.inertial, parts.gravity, speed
         self.gear = dynamics.motor.gear
 
@@ -346,9 +358,17 @@ class CycleProfile:
         tau = (self.inertial / T[:, None, None] ** 2 + self.gravity) / self.gear
         return np.max(np.abs(tau), axis=(1, 2)) <= limit
 
-    def min_cycle_times(self, motor: Motor, *, rtol: float = 1e-12):
+    def min_cycle_times(self, motor: Motor, *, rtol: float = 1e-12, method: str = "bisection"):
         """The shortest cycle time of each placement, (k,) seconds, by bisection on T, and
-        its two parts (by torque, by speed; 0 for a limit not given)."""
+        its two parts (by torque, by speed; 0 for a limit not given).
+
+        ``method="closed"`` uses instead the closed form that the torques' form
+        D / T^2 + G gives at each sample: |D u + G| <= tau_max holds for u = 1/T^2 up to
+        (tau_max - sign(D) G) / |D| (G within the limit), so T_torque = 1 / sqrt(min of
+        those); the same answer to rounding (the tests hold the two together), without the
+        iterations, for the Level 1 objective that evaluates it thousands of times."""
+        if method not in ("bisection", "closed"):
+            raise InputError(f"method = {method!r}: choose 'bisection' or 'closed'")
         if not isinstance(motor, Motor) or not motor.limited:
             raise InputError("the shortest cycle time needs a motor limit: max_torque_Nm or max_speed_rpm")
         k = len(self.cycles)
@@ -364,6 +384,14 @@ class CycleProfile:
                 where = ", ".join(f"{x:.6g}" for x in self.cycles[i].center)
                 raise InputError(f"the motors cannot hold the robot at rest on the cycle about ({where}): "
                                  f"{hold[i]:.6g} N m at the motor shaft, max_torque_Nm = {limit:g}")
+            if method == "closed":
+                lim = limit * self.gear
+                D, G = self.inertial, self.gravity
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    u = np.where(D != 0.0, (lim - np.sign(D) * G) / np.abs(D), np.inf)
+                umin = np.min(u, axis=(1, 2))
+                by_torque = np.where(np.isfinite(umin), 1.0 / np.sqrt(umin), 0.0)
+                return np.maximum(by_torque, by_speed), by_torque, by_speed
             # feasible from T_hi on: |D/T^2 + G| <= |D|/T^2 + |G| <= limit
             D = np.max(np.abs(self.inertial), axis=(1, 2)) / self.gear
             hi = np.sqrt(D / (limit - hold))
@@ -384,10 +412,11 @@ class CycleProfile:
             by_torque = np.where(moving, hi, 0.0)
         return np.maximum(by_torque, by_speed), by_torque, by_speed
 
-    def min_cycle_time(self, motor: Motor, *, rtol: float = 1e-12) -> MinCycleTime:
+    def min_cycle_time(self, motor: Motor, *, rtol: float = 1e-12, method: str = "bisection") -> MinCycleTime:
         """The shortest cycle time over every placement (the slowest placement's), with
-        which limit binds there and for which motor."""
-        T, by_torque, by_speed = self.min_cycle_times(motor, rtol=rtol)
+        which limit binds there and for which motor (``method`` as in
+        :meth:`min_cycle_times`)."""
+        T, by_torque, by_speed = self.min_cycle_times(motor, rtol=rtol, method=method)
         i = int(np.argmax(T))
         if by_torque[i] >= by_speed[i]:
             tau = self.torques(T[i])[i]

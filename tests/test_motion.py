@@ -138,6 +138,9 @@ def test_the_bisection_finds_the_closed_form_shortest_time(motor):
     best = prof.min_cycle_time(motor)
     expect = max(closed_form_min_time(CycleProfile(d, Cycle(c, 0.01), samples=300), motor) for c in centres)
     assert math.isclose(best.seconds, expect, rel_tol=1e-10)
+    closed = prof.min_cycle_time(motor, method="closed")
+    assert math.isclose(closed.seconds, best.seconds, rel_tol=1e-10)
+    assert (closed.limited_by, closed.motor, closed.placement) == (best.limited_by, best.motor, best.placement)
     # at the shortest time a limit is just met, slightly faster it is exceeded
     loads = prof.loads(best.seconds)
     if best.limited_by == "torque":
