@@ -41,6 +41,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
+from . import kinematics as _kinematics
 from .dynamics import RPM, Dynamics, Motor
 from .errors import DeltaError, InputError
 from .geometry import as_points
@@ -48,7 +49,7 @@ from .geometry import as_points
 __all__ = [
     "STANDARD_LIFT_M", "STANDARD_STROKE_M", "MotionLaw", "LAWS", "DEFAULT_LAW", "law",
     "Cycle", "CycleSamples", "cycle_scale", "placements", "CycleProfile", "CycleLoads",
-    "MinCycleTime", "DEFAULT_SAMPLES",
+    "MinCycleTime", "DEFAULT_SAMPLES", "cycle_time_map",
 ]
 
 #: The standard cycle's lift and stroke, metres (25 mm up, 305 mm across).
@@ -426,3 +427,28 @@ class CycleProfile:
             motor_i = int(np.argmax(np.max(np.abs(self.speed[i]), axis=0)))
             what = "speed"
         return MinCycleTime(float(T[i]), what, motor_i + 1, i, float(by_torque[i]), float(by_speed[i]))
+
+
+def cycle_time_map(dynamics: Dynamics, centres, motor: Motor | None = None, *, scale: float = 1.0,
+                   direction_deg: float = 0.0, law: str = DEFAULT_LAW, samples: int = 120,
+                   method: str = "closed") -> np.ndarray:
+    """The shortest cycle time (s) of the cycle about each of ``centres`` (..., 3), NaN
+    where the cycle leaves the workspace or meets a singularity (a map over a plane, say).
+    ``motor``: the limits (default the dynamics' own motor); ``method`` as in
+    :meth:`CycleProfile.min_cycle_times` (the closed form by default, the same to
+    rounding as the bisection)."""
+    motor = dynamics.motor if motor is None else motor
+    C = as_points(centres, "cycle centres")
+    flat = C.reshape(-1, 3)
+    shape = Cycle(flat[0], dynamics.scale, scale=scale, direction_deg=direction_deg, law=law)
+    path = shape.sample(samples).points - np.asarray(shape.center)
+    P = flat[:, None, :] + path[None, :, :]
+    _, valid = _kinematics.jacobian(dynamics.model, P, invalid="nan")
+    runnable = np.all(valid, axis=1)
+    out = np.full(len(flat), np.nan)
+    if runnable.any():
+        cycles = [Cycle(c, dynamics.scale, scale=scale, direction_deg=direction_deg, law=law)
+                  for c in flat[runnable]]
+        prof = CycleProfile(dynamics, cycles, samples=samples)
+        out[runnable] = prof.min_cycle_times(motor, method=method)[0]
+    return out.reshape(C.shape[:-1])

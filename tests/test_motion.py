@@ -13,7 +13,7 @@ import pytest
 from deltalib import Geometry
 from deltalib.dynamics import RPM, Dynamics, Masses, Motor
 from deltalib.errors import InputError
-from deltalib.motion import (LAWS, STANDARD_LIFT_M, STANDARD_STROKE_M, Cycle, CycleProfile,
+from deltalib.motion import (LAWS, STANDARD_LIFT_M, STANDARD_STROKE_M, Cycle, CycleProfile, cycle_time_map,
                              cycle_scale, law, placements)
 
 G_STAR = Geometry(a=39.9863, b=79.9235, R=10.0166, r=9.9834)
@@ -179,3 +179,14 @@ def test_refusals():
         Cycle(G_STAR.home, 0.01).sample(3)
     with pytest.raises(InputError, match="cycle time = -1 must be positive"):
         prof.torques(-1.0)
+
+
+def test_the_cycle_time_map_is_each_cycles_own_and_blank_outside_w():
+    d = dyn()
+    xs = np.array([-15.0, 0.0, 70.0])
+    centres = np.stack([xs, np.zeros(3), np.full(3, G_STAR.home[2])], axis=-1)
+    T = cycle_time_map(d, centres, samples=120)
+    assert np.isnan(T[2]) and np.all(np.isfinite(T[:2]))   # x = 70: the stroke leaves W
+    for c, t in zip(centres[:2], T[:2]):
+        one = CycleProfile(d, Cycle(c, 0.01), samples=120).min_cycle_time(MOTOR)
+        assert math.isclose(t, one.seconds, rel_tol=1e-10)
