@@ -57,6 +57,7 @@ from . import kinematics as _kinematics
 from .errors import InputError
 from .geometry import Geometry, as_points
 from .robot import Robot, as_robot
+from .stiffness import sym3_eigvalsh
 
 __all__ = [
     "GRAVITY", "LENGTH_UNITS", "metres_per_unit", "Masses", "Motor", "Task", "Dynamics",
@@ -388,14 +389,16 @@ class Dynamics:
         r_hat, t_hat = dyn._arm_frames(theta)
         j = n / jth[..., None]                                           # rows of J^-1, 1/m
         g = dyn.inertia[:, None] * j + dyn.moving_kg * np.swapaxes(J, -1, -2)
-        c = dyn.torques(P)
+        # the holding torques (the gravity part of eq. tau at rest), from the same J
+        c = (-GRAVITY * dyn.arm_moment * t_hat[..., 2]
+             - dyn.moving_kg * GRAVITY * J[..., 2, :])
         a, b = dyn.a_m[:, None, None], dyn.b_m[:, None, None]
         jj = j[..., :, None] * j[..., None, :]                           # (..., 3 legs, 3, 3)
         M = np.eye(3) - a * t_hat[..., :, None] * j[..., None, :]       # v -> v - B_dot_i
         Q = (a * np.einsum("...ik,...ik->...i", n, r_hat)[..., None, None] * jj
              + np.swapaxes(M, -1, -2) @ M / b)
         Q = Q * (dyn.inertia / jth)[..., None, None]
-        lam = np.linalg.eigvalsh(0.5 * (Q + np.swapaxes(Q, -1, -2)))
+        lam = sym3_eigvalsh(0.5 * (Q + np.swapaxes(Q, -1, -2)))
         V2 = task.speed_m_s**2
         hi = c + V2 * np.maximum(lam[..., -1], 0.0)
         lo = c + V2 * np.minimum(lam[..., 0], 0.0)

@@ -1,0 +1,129 @@
+"""The machine of a design (deltalib.machine): its config tables, the cycle_time and f_min
+objectives against the models called directly, and whether the motors serve a task over
+a grid of W_P against an optimiser over the model's torques."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from test_dynamics import brute_worst
+
+from deltalib import Geometry, casestudy
+from deltalib.dynamics import Dynamics, Masses, Motor, Task
+from deltalib.errors import InputError
+from deltalib.links import Links, lowest_frequency, tube
+from deltalib.machine import Machine, box_served, cycle_time, demand_margin, f_min, machine_from_tables
+from deltalib.motion import Cycle, CycleProfile, cycle_scale, placements
+from deltalib.objectives import GridPoints
+from deltalib.workspace import box_axes, grid_of_axes
+
+G_STAR = Geometry(**dict(zip(("a", "b", "R", "r"), casestudy.SELECTED)))
+TABLES = {"motor": dict(max_torque_Nm=3.8, max_speed_rpm=5000, inertia_kgm2=0.6e-4, gear=10,
+                        stiffness_Nm_per_rad=2e4),
+          "masses": dict(platform_kg=0.4, payload_kg=0.5, arm_kg_per_m=0.94, rod_kg_per_m=0.093),
+          "task": dict(speed_m_s=3.0, acceleration_m_s2=15.0, payload_kg=0.3),
+          "links": dict(arm="tube:0.04,0.034,68.9e9,26e9", rod="tube:0.012,0.010,68.9e9")}
+
+
+def machine(**changes):
+    tables = {k: dict(v) for k, v in TABLES.items()}
+    for key, value in changes.items():
+        section, _, name = key.partition("__")
+        if value is None:
+            tables[section].pop(name, None)
+        else:
+            tables[section][name] = value
+    return machine_from_tables(tables, "cm")
+
+
+def test_the_tables_make_the_machine():
+    m = machine()
+    assert m.serves and m.motor.gear == 10 and m.stiffness_Nm_per_rad == 2e4
+    assert m.links.arm == tube(0.04, 0.034, 68.9e9, 26e9) and m.links.rod.G is None
+    masses = m.masses_for(G_STAR)          # per metre times the design's own lengths
+    assert math.isclose(masses.arm_kg, 0.94 * G_STAR.a / 100, rel_tol=1e-15)
+    assert math.isclose(masses.rod_kg, 0.093 * G_STAR.b / 100, rel_tol=1e-15)
+    again = machine_from_tables({k: v for k, v in m.as_dict().items()}, "cm")
+    assert again == m
+
+
+@pytest.mark.parametrize("change, word", [
+    (dict(motor__torque=3), "unknown config key motor.torque"),
+    (dict(motor__max_torque_Nm=-1.0), "motor.max_torque_Nm = -1.0 must not be negative"),
+    (dict(motor__max_torque_Nm=0), "max_torque_Nm = 0 must be positive"),
+    (dict(masses__arm_kg=0.3), "give arm_kg or arm_kg_per_m, not both"),
+    (dict(masses__platform_kg=None), "needs platform_kg"),
+    (dict(masses__payload_kg=-0.5), "payload_kg = -0.5 must not be negative"),
+    (dict(task__speed_m_s=None), "needs speed_m_s"),
+    (dict(task__cycle_at="edge"), "task.cycle_at = 'edge'"),
+    (dict(task__law="trapezoid"), "task.law = 'trapezoid'"),
+    (dict(links__arm="pipe:1,2,3,4"), "expected tube:OD,ID,E,G"),
+    (dict(links__arm="tube:0.04,0.034,68.9e9"), "expected tube:OD,ID,E,G"),
+    (dict(motor__max_torque_Nm=None, motor__max_speed_rpm=None), "needs a [motor] with max_torque_Nm"),
+])
+def test_bad_tables_are_one_line_naming_the_key(change, word):
+    with pytest.raises(InputError, match=word.replace("[", r"\[").replace("]", r"\]")):
+        machine(**change)
+
+
+def test_a_machine_needs_the_unit():
+    with pytest.raises(InputError, match="workspace.unit"):
+        machine_from_tables({"motor": {"gear": 10}}, None)
+    with pytest.raises(InputError, match="choose one of mm, cm, m"):
+        machine_from_tables({"motor": {"gear": 10}}, "inch")
+
+
+def test_the_cycle_time_objective_is_the_cycles_bisection():
+    m = machine()
+    points = GridPoints(*box_axes(casestudy.BOX, G_STAR.home, (8, 8, 6)))
+    centre = cycle_time(G_STAR, points, m)
+    dyn = Dynamics(G_STAR, m.masses_for(G_STAR), m.motor, unit="cm")
+    s = cycle_scale(casestudy.BOX, 0.01)
+    ref = CycleProfile(dyn, Cycle(G_STAR.home, 0.01, scale=s), samples=64).min_cycle_time(m.motor)
+    assert math.isclose(centre, ref.seconds, rel_tol=1e-10)
+    worst = cycle_time(G_STAR, points, Machine(**{**m.__dict__, "cycle_at": "worst"}))
+    corners = placements(casestudy.BOX, G_STAR.home, 0.01, scale=s, grid=(2, 2, 2))
+    each = [CycleProfile(dyn, Cycle(c, 0.01, scale=s), samples=64).min_cycle_time(m.motor).seconds
+            for c in corners]
+    assert math.isclose(worst, max(max(each), centre), rel_tol=1e-10) and worst >= centre
+    # a finer sampling moves the coarse objective little
+    fine = CycleProfile(dyn, Cycle(G_STAR.home, 0.01, scale=s), samples=2000).min_cycle_time(m.motor)
+    assert abs(centre / fine.seconds - 1) < 0.01
+
+
+def test_the_f_min_objective_is_the_lowest_frequency_on_its_sub_grid():
+    m = machine()
+    axes = box_axes(casestudy.BOX, G_STAR.home, (9, 9, 7))
+    got = f_min(G_STAR, GridPoints(*axes), m)
+    sub = [axes[0][[0, 2, 4, 6, 8]], axes[1][[0, 2, 4, 6, 8]], axes[2][[0, 2, 4, 6]]]
+    P = grid_of_axes(*sub).reshape(-1, 3)
+    ref = lowest_frequency(G_STAR, P, m.masses_for(G_STAR), k=2e4, unit="cm",
+                           links=Links(tube(0.04, 0.034, 68.9e9, 26e9), tube(0.012, 0.010, 68.9e9)))
+    assert math.isclose(got, float(ref.min()), rel_tol=1e-12)
+
+
+@pytest.mark.parametrize("torque, served", [(3.8, True), (1.0, False)])
+def test_box_served_against_an_optimiser_over_the_models_torques(torque, served):
+    m = machine(motor__max_torque_Nm=torque)
+    box = (20.0, 20.0, 15.0)
+    res = box_served(G_STAR, m, box, n=(3, 3, 3))
+    assert res.served is served
+    dyn = m.dynamics(G_STAR)
+    task = Task(3.0, 15.0, payload_kg=0.3)
+    rng = np.random.default_rng(0)
+    if served:
+        # at the corners of the box, where the demand is largest, nothing allowed exceeds it
+        worst = max(brute_worst(Dynamics(G_STAR, dyn.masses.replace(payload_kg=0.3), dyn.motor, unit="cm"),
+                                c, task, i, rng)
+                    for c in grid_of_axes(*box_axes(box, G_STAR.home, (2, 2, 2))).reshape(-1, 3)[:2]
+                    for i in range(3))
+        assert worst <= torque and res.worst <= 1.0
+    else:
+        i = int(res.reason.split()[-1]) - 1
+        heavy = Dynamics(G_STAR, dyn.masses.replace(payload_kg=0.3), dyn.motor, unit="cm")
+        assert brute_worst(heavy, res.first_bad, task, i, rng) > torque
+        assert res.reason.startswith("torque of motor") and res.worst > 1.0
+    margin = demand_margin(G_STAR, m, grid_of_axes(*box_axes(box, G_STAR.home, (3, 3, 3))).reshape(-1, 3))
+    assert math.isclose(margin, res.worst - 1.0, rel_tol=1e-12)
