@@ -145,6 +145,7 @@ bench: $(VENV_STAMP)
 	$(BIN)/python benchmarks/interval.py
 	$(BIN)/python benchmarks/tolerance.py --mc-stride 16
 	$(BIN)/python benchmarks/atlas.py
+	$(BIN)/python benchmarks/dynamics.py
 	@if [ -d $(HTML) ]; then $(BIN)/python benchmarks/explorers.py; \
 	else echo "benchmarks/explorers.py skipped: it measures the built book (make book first)"; fi
 
