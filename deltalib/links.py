@@ -178,7 +178,8 @@ def parse_section(text: str, *, what: str = "--link", need_g: bool = True) -> Se
     ``solid:D,E,G`` (SI: m and Pa; G may be left out where ``need_g`` is False)."""
     kind, sep, rest = str(text).partition(":")
     counts = {"tube": 4, "rect": 4, "solid": 3}
-    forms = {"tube": "tube:OD,ID,E,G", "rect": "rect:W,H,E,G", "solid": "solid:D,E,G"}
+    g = ",G" if need_g else "[,G]"
+    forms = {"tube": f"tube:OD,ID,E{g}", "rect": f"rect:W,H,E{g}", "solid": f"solid:D,E{g}"}
     if not sep or kind not in counts:
         raise InputError(f"{what} {text!r:.60}: expected {' or '.join(forms.values())} (m and Pa)")
     try:
@@ -189,7 +190,8 @@ def parse_section(text: str, *, what: str = "--link", need_g: bool = True) -> Se
     if len(vals) == n - 1 and not need_g:
         vals.append(None)
     if len(vals) != n:
-        raise InputError(f"{what} {text!r:.60}: expected {forms[kind]} ({n} numbers, m and Pa)")
+        count = f"{n}" if need_g else f"{n - 1} or {n}"
+        raise InputError(f"{what} {text!r:.60}: expected {forms[kind]} ({count} numbers, m and Pa)")
     *dims, E, G = vals
     return Section(kind, tuple(dims), E, G)
 

@@ -37,11 +37,12 @@ from ..errors import DeltaError
 from ..kinematics import fk, ik
 from ..stiffness import stiffness_indices
 from ..workspace import box_check
-from .common import (MAX_GRID_AXIS, MAX_GRID_POINTS, CLIError, StageProgress, _fmt, _Parser,
+from .common import (MAX_GRID_AXIS, MAX_GRID_POINTS, CLIError, StageProgress, _fmt, _Parser, robot_of,
                      add_geometry, add_memory_limit, geometry_of, int_triple, json_text, number,
                      output_error, positive_triple, triple, triple_interval, write_output)
 
 from . import cycle as _cycle_commands
+from . import links as _link_commands
 from . import robot as _robot_commands
 
 #: Modules of further commands, each with ``register(command)`` (see :func:`build_parser`).
@@ -83,9 +84,15 @@ def cmd_workspace(args):
 
 
 def cmd_stiffness(args):
-    kappa, eta = stiffness_indices(geometry_of(args), args.point, k=args.k)
+    robot = robot_of(args)
+    model = robot.drawing if robot.is_nominal else robot   # as geometry_of(args)
+    k = 1.0 if args.k is None else args.k
+    kappa, eta = stiffness_indices(model, args.point, k=k)
     out = {"stiffness_index": float(kappa), "condition_index": float(eta)}
-    return out, f"stiffness index kappa_s = {_fmt(kappa)}\ncondition index eta_s = {_fmt(eta)}"
+    text = f"stiffness index kappa_s = {_fmt(kappa)}\ncondition index eta_s = {_fmt(eta)}"
+    more, lines = _link_commands.link_report(args, model, robot, args.point)
+    out.update(more)
+    return out, "\n".join([text, *lines])
 
 
 def cmd_error(args):
@@ -306,12 +313,13 @@ def build_parser() -> argparse.ArgumentParser:
     add_memory_limit(p)
     add_geometry(p)
     p.add_argument("--point", type=triple, required=True, metavar="X,Y,Z")
-    p.add_argument("--k", type=number, default=1.0, metavar="K",
+    p.add_argument("--k", type=number, metavar="K",
                    help="actuator (joint) stiffness, torque per radian (default 1). K = k (J J^T)^-1 with "
                         "J in length/rad, so kappa_s = 1/sigma_min(K) is in length^2 per unit of k: with "
                         "k in N m/rad and lengths in metres, K is in N/m and kappa_s in m/N (a compliance); "
                         "with lengths in L = lambda m, K in N/mm is k (J J^T)^-1 / (1000 lambda^2), "
                         "i.e. 10 k (J J^T)^-1 for cm and 1000 k (J J^T)^-1 for mm")
+    _link_commands.add_link_options(p)
     p = command("error", cmd_error, "maximum positioning errors at a point (geometric model)")
     add_memory_limit(p)
     add_geometry(p)
