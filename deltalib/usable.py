@@ -13,7 +13,16 @@ module owns that test, built from the public models:
   only through a type II (parallel) singularity, where the three distal links are
   parallel to one plane;
 * margins: the normalised measures of :func:`deltalib.kinematics.singularity_measures`,
-  ``type1 >= min_type1`` and ``type2 >= min_type2`` (both in [0, 1]);
+  ``type1 >= min_type1`` and ``type2 >= min_type2`` (both in [0, 1]).  They are geometric
+  proxies.  The type I measure |J_theta,ii| / a = |n_i . t_i| (t_i the elbow's unit
+  velocity) is the cosine of the transmission angle between the rod's force and the
+  velocity of the point it drives, the input transmission index of Wang, Wu and Liu
+  (2010): ``min_type1 = 0.1`` allows an angle of 84 degrees, where a "good transmission"
+  asks about 45 (an index of 0.7).  The type II measure is |det Jp| with unit rows, the
+  volume the three rod directions span.  What the motors can serve is the meaningful
+  test (:mod:`deltalib.machine`, the ``[motor]`` and ``[task]`` of a design): a motor's
+  speed limit is exactly ``type1 >= gear V / (a omega_max)`` for a platform speed V, and
+  its torque bounds the inverse Jacobian's rows and the platform's share of J;
 * joint limits (optional): ``theta1_range_deg = (lo, hi)``, the motor's travel, and
   ``passive_cone_deg``, the ball joints' cone (defined at :func:`passive_angles`);
 * connected to home: on a grid, the usable points are the connected component (6-
@@ -73,7 +82,8 @@ class Limits(NamedTuple):
     """Margins and joint limits of the usable workspace.
 
     ``min_type1``, ``min_type2``: smallest allowed normalised singularity measures, in
-    [0, 1].  ``theta1_range_deg``: (lo, hi) in degrees for every actuated angle theta_1i,
+    [0, 1] (geometric proxies: the cosine of the transmission angle, and |det Jp| with
+    unit rows; see the module notes).  ``theta1_range_deg``: (lo, hi) in degrees for every actuated angle theta_1i,
     or None.  ``passive_cone_deg``: half-angle in degrees of the ball joints' cone (see
     :func:`passive_angles`), or None.
     """
