@@ -51,6 +51,12 @@ Schema (all lengths in the geometry's unit, angles in degrees)::
     model = "geometric"  # error model, deltalib.objectives.ERROR_MODELS: "geometric"
                          # (Algorithm 1, the thesis's) or "first_order"
 
+    [motor], [masses], [task], [links]  # optional: the machine the drawing becomes, in SI
+                         # (deltalib.machine): with [motor] and [task] a design returns only
+                         # members whose motors serve the task at every grid point of W_P;
+                         # the objectives "cycle_time" and "f_min" evaluate it.  They need
+                         # the geometry's unit: [workspace] unit = "cm" (or "mm", "m")
+
     [limits]             # resources of the run
     max_memory_gb = 8    # optional: work estimated above this is refused before it
                          # starts (deltalib.budget; default: half the memory available)
@@ -71,6 +77,7 @@ from . import casestudy
 from .accuracy import EPS_MIN_RAD
 from .errors import DeltaError, InputError
 from .geometry import LENGTH_RANGE, LENGTH_RATIO
+from .machine import MACHINE_SECTIONS, Machine, machine_from_tables
 from .objectives import DEFAULT_ERROR_MODEL, DEFAULT_OBJECTIVES, ERROR_MODELS, OBJECTIVES
 from .usable import Limits, check_limits
 
@@ -82,12 +89,13 @@ THESIS_BOUNDS = casestudy.SIDE_CONSTRAINTS
 _SCHEMA = {
     "targets": ("dx", "dy", "dz"),
     "workspace": ("box", "center", "grid", "constraint", "min_type1", "min_type2",
-                  "theta1_range_deg", "passive_cone_deg"),
+                  "theta1_range_deg", "passive_cone_deg", "unit"),
     "bounds": ("a", "b", "R", "r"),
     "ga": ("population", "generations", "crossover", "mutation", "seed"),
     "level1": ("objectives",),
     "level2": ("eps_deg", "model"),
     "limits": ("max_memory_gb",),
+    **MACHINE_SECTIONS,
 }
 _CONSTRAINTS = ("corners", "box")
 
@@ -192,6 +200,8 @@ class DesignConfig:
     objectives: tuple = DEFAULT_OBJECTIVES
     error_model: str = DEFAULT_ERROR_MODEL
     max_memory_gb: float | None = None  # [limits]: memory limit (deltalib.budget), None: default
+    unit: str | None = None  # [workspace] unit: the geometry's length unit, for the machine
+    machine: Machine = field(default_factory=Machine)  # [motor], [masses], [task], [links]
 
     def __post_init__(self) -> None:
         set_ = lambda name, value: object.__setattr__(self, name, value)  # noqa: E731
@@ -259,6 +269,22 @@ class DesignConfig:
         # [limits] max_memory_gb: the memory limit of the run (deltalib.budget), gigabytes
         if self.max_memory_gb is not None:
             set_("max_memory_gb", _number("limits.max_memory_gb", self.max_memory_gb, positive=True))
+        # the machine (deltalib.machine) and the unit it converts the lengths with
+        if not isinstance(self.machine, Machine):
+            raise ConfigError(f"config machine = {self.machine!r:.60} must be a deltalib.machine.Machine")
+        if self.unit is not None and self.unit not in ("mm", "cm", "m"):
+            raise ConfigError(f"config key workspace.unit = {self.unit!r}: choose one of mm, cm, m")
+        if self.machine.given and self.machine.unit != self.unit:
+            if self.machine.unit is not None and self.unit is not None:
+                raise ConfigError(f"config key workspace.unit = {self.unit!r} differs from the machine's "
+                                  f"unit {self.machine.unit!r}")
+            set_("machine", replace(self.machine, unit=self.unit or self.machine.unit))
+            if self.unit is None:
+                set_("unit", self.machine.unit)
+        for name in self.objectives:
+            missing = _machine_missing(name, self.machine)
+            if missing:
+                raise ConfigError(f"config key level1.objectives names {name!r}, which needs {missing}")
 
     @property
     def limits(self):
@@ -271,20 +297,39 @@ class DesignConfig:
 
     def as_dict(self) -> dict:
         """The settings in the TOML schema's layout (sections and keys)."""
+        workspace = self._workspace_dict()
+        if self.unit is not None:
+            workspace["unit"] = self.unit
         return {
             "targets": dict(zip(("dx", "dy", "dz"), self.targets)),
-            "workspace": {"box": list(self.box), "center": None if self.center is None else list(self.center),
-                          "grid": list(self.grid), "constraint": self.constraint,
-                          "min_type1": self.min_type1, "min_type2": self.min_type2,
-                          "theta1_range_deg": None if self.theta1_range_deg is None else list(self.theta1_range_deg),
-                          "passive_cone_deg": self.passive_cone_deg},
+            "workspace": workspace,
             "bounds": {k: list(v) for k, v in self.bounds.items()},
             "ga": {"population": self.population, "generations": self.generations,
                    "crossover": self.crossover, "mutation": self.mutation, "seed": self.seed},
             "level1": {"objectives": list(self.objectives)},
             "level2": {"eps_deg": list(self.eps_deg), "model": self.error_model},
             **({} if self.max_memory_gb is None else {"limits": {"max_memory_gb": self.max_memory_gb}}),
+            **self.machine.as_dict(),
         }
+
+    def _workspace_dict(self) -> dict:
+        return {"box": list(self.box), "center": None if self.center is None else list(self.center),
+                "grid": list(self.grid), "constraint": self.constraint,
+                "min_type1": self.min_type1, "min_type2": self.min_type2,
+                "theta1_range_deg": None if self.theta1_range_deg is None else list(self.theta1_range_deg),
+                "passive_cone_deg": self.passive_cone_deg}
+
+
+def _machine_missing(objective: str, machine: Machine) -> str:
+    """What the objective ``objective`` needs of the machine and the config lacks ("" when
+    nothing is missing or the objective needs no machine)."""
+    if objective == "cycle_time":
+        if machine.motor is None or not machine.motor.limited or machine.masses is None:
+            return "[motor] with max_torque_Nm or max_speed_rpm, [masses] and workspace.unit"
+    if objective == "f_min":
+        if machine.stiffness_Nm_per_rad is None or machine.masses is None:
+            return "[motor] stiffness_Nm_per_rad, [masses] and workspace.unit"
+    return ""
 
 
 _FIELD_OF = {
@@ -298,6 +343,7 @@ _FIELD_OF = {
     ("level1", "objectives"): "objectives",
     ("level2", "eps_deg"): "eps_deg", ("level2", "model"): "error_model",
     ("limits", "max_memory_gb"): "max_memory_gb",
+    ("workspace", "unit"): "unit",
 }
 
 
@@ -309,11 +355,17 @@ def config_from_dict(data: dict, base: DesignConfig | None = None) -> DesignConf
         raise ConfigError(f"a design configuration must be a table of sections, got {data!r}")
     changes: dict = {}
     targets = list(base.targets)
+    machine_tables = {k: v for k, v in base.machine.as_dict().items()}
+    machine_given = False
     for section, table in data.items():
         if section not in _SCHEMA:
             raise ConfigError(f"unknown config section [{section}] (allowed: {', '.join(_SCHEMA)})")
         if not isinstance(table, dict):
             raise ConfigError(f"config section [{section}] must be a table, got {table!r}")
+        if section in MACHINE_SECTIONS:
+            machine_tables[section] = table
+            machine_given = True
+            continue
         for key, value in table.items():
             if key not in _SCHEMA[section]:
                 raise ConfigError(f"unknown config key {section}.{key} "
@@ -325,6 +377,15 @@ def config_from_dict(data: dict, base: DesignConfig | None = None) -> DesignConf
             else:
                 changes[_FIELD_OF[(section, key)]] = value
     changes["targets"] = tuple(targets)
+    unit = changes.get("unit", base.unit)
+    if machine_given or ("unit" in changes and base.machine.given):
+        if unit is not None and not isinstance(unit, str):
+            raise ConfigError(f"config key workspace.unit = {unit!r} must be \"mm\", \"cm\" or \"m\"")
+        try:
+            changes["machine"] = machine_from_tables(
+                {s: machine_tables.get(s) for s in MACHINE_SECTIONS}, unit)
+        except InputError as exc:
+            raise ConfigError(str(exc)) from None
     return replace(base, **changes)
 
 

@@ -135,7 +135,11 @@ class Objective:
     :class:`Measure`), ``function(value) -> float`` of the measure's value.
     ``placeholder``: the value pymoo sees (in its minimised form) for a design without
     objectives; it never ranks such a design, which fails a constraint.
-    Call the objective as ``objective(geometry, points, backend="auto")``.
+    ``machine``: the function takes the design's machine too,
+    ``function(geometry, points, backend, machine)`` (:class:`deltalib.machine.Machine`,
+    the config's ``[motor]``, ``[masses]``, ``[task]``, ``[links]``).
+    Call the objective as ``objective(geometry, points, backend="auto")`` (and
+    ``machine=...`` for one that needs it).
     """
 
     name: str
@@ -145,6 +149,7 @@ class Objective:
     function: Callable
     measure: Measure | None = None
     placeholder: float = 1.0e12
+    machine: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not _NAME.match(self.name):
@@ -154,9 +159,9 @@ class Objective:
         if not callable(self.function):
             raise DeltaError(f"objective {self.name}: function {self.function!r} is not callable")
 
-    def __call__(self, geometry: Geometry, points, backend: str = "auto") -> float:
+    def __call__(self, geometry: Geometry, points, backend: str = "auto", machine=None) -> float:
         """The objective of ``geometry`` over ``points`` (NaN when it does not exist)."""
-        value = evaluate((self,), geometry, points, backend=backend)
+        value = evaluate((self,), geometry, points, backend=backend, machine=machine)
         return math.nan if value is None else value[self.name]
 
     def minimised(self, value: float) -> float:
@@ -200,9 +205,12 @@ def resolve(names) -> tuple[Objective, ...]:
     return tuple(n if isinstance(n, Objective) else get(n) for n in names)
 
 
-def evaluate(objectives, geometry: Geometry, points, *, backend: str = "auto") -> dict | None:
+def evaluate(objectives, geometry: Geometry, points, *, backend: str = "auto",
+             machine=None) -> dict | None:
     """The objectives of one design: a dict name -> float in the order given, or None when
-    one of them does not exist for it (a point unreachable or singular).
+    one of them does not exist for it (a point unreachable or singular, a cycle its motors
+    cannot run).  ``machine``: the design's :class:`deltalib.machine.Machine`, for the
+    objectives that need one (``cycle_time``, ``f_min``; a missing one raises).
 
     Each :class:`Measure` is computed once however many objectives reduce it, and a
     measure that can be derived from another one needed too is derived, not recomputed.
@@ -222,8 +230,16 @@ def evaluate(objectives, geometry: Geometry, points, *, backend: str = "auto") -
             return None
     out = {}
     for o in objectives:
+        if o.machine and (machine is None or not machine.given):
+            raise DeltaError(f"the objective {o.name} needs the design's machine ([motor], [masses], "
+                             "workspace.unit of the config)")
         try:
-            v = o.function(memo[o.measure.name]) if o.measure is not None else o.function(geometry, points, backend)
+            if o.measure is not None:
+                v = o.function(memo[o.measure.name])
+            elif o.machine:
+                v = o.function(geometry, points, backend, machine)
+            else:
+                v = o.function(geometry, points, backend)
         except DeltaError:
             return None
         v = float(v)
@@ -270,6 +286,30 @@ register(Objective(
     "global conditioning index (Gosselin and Angeles 1991): mean over the grid of W_P of "
     "1/cond_2(J) = sqrt(eta_s)",
     lambda v: float(np.mean(np.sqrt(v[1]))), STIFFNESS_FIELD, placeholder=1.0))
+
+
+# --- the machine's objectives (deltalib.machine): coarse, Level 1 evaluates thousands ------
+def _cycle_time(geometry: Geometry, points, backend: str, machine) -> float:
+    from .machine import cycle_time
+    return cycle_time(geometry, points, machine)
+
+
+def _f_min(geometry: Geometry, points, backend: str, machine) -> float:
+    from .machine import f_min
+    return f_min(geometry, points, machine)
+
+
+register(Objective(
+    "cycle_time", "min", "s",
+    "the shortest pick-and-place cycle time the motors allow (25 mm up, 305 mm across, down and "
+    "back, scaled to W_P), at the centre of W_P or its slowest placement ([task] cycle_at); 64 "
+    "instants, deltalib.machine.cycle_time",
+    _cycle_time, machine=True))
+register(Objective(
+    "f_min", "max", "Hz",
+    "the lowest natural frequency over a 5 x 5 x 4 sub-grid of W_P, actuators and [links] in "
+    "series, the moving mass of [masses]; deltalib.machine.f_min",
+    _f_min, machine=True, placeholder=1.0))
 
 
 # --- Level 2 error models ------------------------------------------------------------------

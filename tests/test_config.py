@@ -240,7 +240,7 @@ def test_replace_validates_again():
     ([1, 2], r"a design configuration must be a table of sections, got \[1, 2\]"),
     ({"ga": 3}, r"config section \[ga\] must be a table, got 3"),
     ({"workspace": {"centre": [0, 0, 60]}}, r"unknown config key workspace\.centre \(allowed in \[workspace\]: box,"),
-    ({"level3": {}}, r"unknown config section \[level3\] \(allowed: targets, workspace, bounds, ga, level1, level2, limits\)"),
+    ({"level3": {}}, r"unknown config section \[level3\] \(allowed: targets, workspace, bounds, ga, level1, level2, limits, motor, masses, task, links\)"),
 ])
 def test_bad_layouts(data, words):
     with pytest.raises(ConfigError, match=words):

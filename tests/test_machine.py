@@ -127,3 +127,48 @@ def test_box_served_against_an_optimiser_over_the_models_torques(torque, served)
         assert res.reason.startswith("torque of motor") and res.worst > 1.0
     margin = demand_margin(G_STAR, m, grid_of_axes(*box_axes(box, G_STAR.home, (3, 3, 3))).reshape(-1, 3))
     assert math.isclose(margin, res.worst - 1.0, rel_tol=1e-12)
+
+
+# ------------------------------------------------------------------ in the design config
+def test_the_config_holds_the_machine_and_reads_back():
+    from deltalib.config import DesignConfig, config_from_dict
+
+    data = {"workspace": {"unit": "cm"}, **TABLES, "level1": {"objectives": ["kappa_W", "cycle_time", "f_min"]}}
+    cfg = config_from_dict(data)
+    assert cfg.unit == "cm" and cfg.machine == machine()
+    assert config_from_dict(cfg.as_dict()) == cfg
+    # a config without the machine is the thesis's, to the last key of its layout
+    assert DesignConfig().as_dict() == config_from_dict({}).as_dict()
+    assert "unit" not in DesignConfig().as_dict()["workspace"] and "motor" not in DesignConfig().as_dict()
+
+
+@pytest.mark.parametrize("data, words", [
+    ({"level1": {"objectives": ["kappa_W", "cycle_time"]}}, "needs [motor] with max_torque_Nm"),
+    ({"workspace": {"unit": "cm"}, "masses": {"platform_kg": 1.0},
+      "level1": {"objectives": ["f_min"]}}, "needs [motor] stiffness_Nm_per_rad"),
+    ({"motor": {"gear": 10}}, "needs the geometry's length unit"),
+    ({"workspace": {"unit": "inch"}}, "workspace.unit = 'inch'"),
+    ({"workspace": {"unit": "cm"}, "motor": {"gear": 10, "brake": 1}}, "unknown config key motor.brake"),
+    ({"workspace": {"unit": "cm"}, "task": {"speed_m_s": 1, "acceleration_m_s2": 1}}, "needs a [motor]"),
+])
+def test_bad_machine_configs_name_the_key(data, words):
+    from deltalib.config import ConfigError, config_from_dict
+
+    with pytest.raises(ConfigError, match=words.replace("[", r"\[").replace("]", r"\]")):
+        config_from_dict(data)
+
+
+def test_the_objectives_need_the_machine_and_evaluate_it():
+    from deltalib import objectives
+    from deltalib.errors import DeltaError
+
+    points = GridPoints(*box_axes(casestudy.BOX, G_STAR.home, (6, 6, 5)))
+    with pytest.raises(DeltaError, match="cycle_time needs the design's machine"):
+        objectives.evaluate(("cycle_time",), G_STAR, points)
+    m = machine()
+    got = objectives.evaluate(("kappa_W", "cycle_time", "f_min"), G_STAR, points, machine=m)
+    assert got["cycle_time"] == cycle_time(G_STAR, points, m) and got["f_min"] == f_min(G_STAR, points, m)
+    assert objectives.get("cycle_time").sense == "min" and objectives.get("f_min").sense == "max"
+    # a design whose motors cannot even hold it has no cycle time: the objective does not exist
+    weak = machine(motor__max_torque_Nm=0.01)
+    assert objectives.evaluate(("cycle_time",), G_STAR, points, machine=weak) is None
