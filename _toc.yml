@@ -19,6 +19,7 @@ parts:
       - file: notebooks/07_interval_validation
       - file: notebooks/08_tolerances
       - file: notebooks/09_design_atlas
+      - file: notebooks/12_dynamics
   - caption: Reference
     chapters:
       - file: book/notation

@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-CHAPTERS = sorted((ROOT / "notebooks").glob("0*.ipynb"))
+CHAPTERS = sorted((ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 _EVAL = re.compile(r"\{eval\}`([^`]*)`")
 _HIDDEN = {"remove-input", "remove-cell", "hide-input", "hide-cell"}
 
