@@ -21,6 +21,7 @@ parts:
       - file: notebooks/09_design_atlas
       - file: notebooks/10_calibration
       - file: notebooks/11_real_machines
+      - file: notebooks/12_dynamics
   - caption: Reference
     chapters:
       - file: book/notation

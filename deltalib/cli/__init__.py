@@ -37,16 +37,19 @@ from ..stiffness import stiffness_indices
 from ..workspace import box_check
 from .common import (MAX_GRID_AXIS, MAX_GRID_POINTS, CLIError, StageProgress, _fmt, _Parser,
                      add_geometry, add_memory_limit, eps_deg_of, geometry_of, int_triple, json_text,
-                     machine_io, machine_of, number, output_error, positive_triple, triple,
+                     machine_io, machine_of, number, output_error, positive_triple, robot_of, triple,
                      triple_interval, write_output)
 
 from . import calibrate as _calibrate_commands
+from . import cycle as _cycle_commands
 from . import firmware as _firmware_commands
+from . import links as _link_commands
 from . import robot as _robot_commands
 from . import tolerance as _tolerance_commands
 
 #: Modules of further commands, each with ``register(command)`` (see :func:`build_parser`).
-COMMAND_MODULES: tuple = (_robot_commands, _tolerance_commands, _calibrate_commands, _firmware_commands)
+COMMAND_MODULES: tuple = (_robot_commands, _tolerance_commands, _calibrate_commands, _firmware_commands,
+                           _cycle_commands)
 
 __all__ = ["main", "build_parser", "parse_args", "json_text", "write_output", "output_error",
            "CLIError", "StageProgress", "MAX_GRID_AXIS", "MAX_GRID_POINTS"]
@@ -87,9 +90,16 @@ def cmd_workspace(args):
 
 
 def cmd_stiffness(args):
-    kappa, eta = stiffness_indices(geometry_of(args), machine_io(args).point(args.point), k=args.k)
+    robot, io = robot_of(args), machine_io(args)  # the point typed in the robot's frame
+    model = robot.drawing if robot.is_nominal else robot   # as geometry_of(args)
+    point = io.point(args.point)
+    k = 1.0 if args.k is None else args.k
+    kappa, eta = stiffness_indices(model, point, k=k)
     out = {"stiffness_index": float(kappa), "condition_index": float(eta)}
-    return out, f"stiffness index kappa_s = {_fmt(kappa)}\ncondition index eta_s = {_fmt(eta)}"
+    text = f"stiffness index kappa_s = {_fmt(kappa)}\ncondition index eta_s = {_fmt(eta)}"
+    more, lines = _link_commands.link_report(args, model, robot, point)
+    out.update(more)
+    return out, "\n".join([text, *lines])
 
 
 def cmd_error(args):
@@ -257,12 +267,13 @@ def build_parser() -> argparse.ArgumentParser:
     add_memory_limit(p)
     add_geometry(p)
     p.add_argument("--point", type=triple, required=True, metavar="X,Y,Z")
-    p.add_argument("--k", type=number, default=1.0, metavar="K",
+    p.add_argument("--k", type=number, metavar="K",
                    help="actuator (joint) stiffness, torque per radian (default 1). K = k (J J^T)^-1 with "
                         "J in length/rad, so kappa_s = 1/sigma_min(K) is in length^2 per unit of k: with "
                         "k in N m/rad and lengths in metres, K is in N/m and kappa_s in m/N (a compliance); "
                         "with lengths in L = lambda m, K in N/mm is k (J J^T)^-1 / (1000 lambda^2), "
                         "i.e. 10 k (J J^T)^-1 for cm and 1000 k (J J^T)^-1 for mm")
+    _link_commands.add_link_options(p)
     p = command("error", cmd_error, "maximum positioning errors at a point (geometric model)")
     add_memory_limit(p)
     add_geometry(p)
