@@ -307,3 +307,119 @@ def test_machine_files_round_trip(tmp_path):
         back = load_machine(path)
         assert back.same_as(m), p.key
         assert math.isclose(back.frame.height, m.frame.height)
+
+
+def test_every_command_speaks_the_frame_of_a_klipper_robot(capsys, tmp_path):
+    """ik, fk, workspace, stiffness (with --link), error, level2 and tolerance, given a Klipper
+    robot whose steppers differ (a built robot: arms, rods and angles per stepper), each
+    against the thesis-frame model of the same robot, its inputs and outputs converted here
+    by deltalib.frames (not by the command line's own conversions)."""
+    from deltalib import tolerance as tl
+    from deltalib.accuracy import geometric_error
+    from deltalib.kinematics import fk, ik
+    from deltalib.level2 import level2
+    from deltalib.links import Links, compare_stiffness, parse_section
+    from deltalib.stiffness import stiffness_indices
+    from deltalib.workspace import box_check
+
+    from test_firmware import _config_text, _random_cfg
+
+    cfg = _random_cfg(np.random.default_rng(23))
+    printer = tmp_path / "printer.cfg"
+    printer.write_text(_config_text(cfg))
+    path = tmp_path / "robot.toml"
+    rc, _, err = run(capsys, "import", "--format", "klipper", str(printer), "--out", str(path))
+    assert rc == 0, err
+    m = load_machine(path)
+    rob, fr = m.robot, m.frame
+    assert fr.name == "klipper" and not rob.is_nominal
+    R = ["--robot", str(path)]
+
+    def csv(v):
+        return ",".join(repr(float(x)) for x in v)
+
+    P = np.array([25.0, -40.0, 130.0])                  # Klipper's frame, mm above the bed
+    Pt = fr.to_thesis(P)
+    home = fr.from_thesis(rob.home)
+
+    # ik: Klipper's arm angles, in its stepper order and sign
+    got, _ = run_json(capsys, "ik", *R, "--point", csv(P))
+    want = fr.angles_from_thesis(np.degrees(ik(rob, Pt)))
+    assert np.max(np.abs(np.array(got["theta_deg"]) - want)) <= 1e-9
+    assert np.max(np.abs(np.radians(got["theta_deg"]) - klipper_ik(cfg, P))) <= 1e-9
+
+    # fk: the point above the bed for Klipper's arm angles
+    s_deg = [12.0, -7.5, 21.0]
+    got, _ = run_json(capsys, "fk", *R, "--theta-deg", csv(s_deg))
+    want = fr.from_thesis(fk(rob, np.radians(fr.angles_to_thesis(s_deg))))
+    assert np.max(np.abs(np.array(got["point"]) - want)) <= 1e-9
+    assert np.max(np.abs(np.array(got["point"]) - klipper_fk(cfg, np.radians(s_deg)))) <= 1e-9
+
+    # workspace: a box along Klipper's axes, long in its x, about a centre of its frame
+    centre = [home[0] + 5.0, home[1] - 3.0, home[2] - 40.0]
+    for box in ([60.0, 40.0, 30.0], [900.0, 40.0, 30.0]):
+        got, _ = run_json(capsys, "workspace", *R, "--box", csv(box), "--center", csv(centre))
+        res = box_check(rob, fr.axes_to_thesis(box), fr.to_thesis(centre))
+        assert (got["corners_inside"], got["box_inside"]) == (res.corners_inside, res.box_inside)
+        if res.outside_point is None:
+            assert got["outside_point"] is None
+        else:
+            assert np.max(np.abs(np.array(got["outside_point"]) - fr.from_thesis(res.outside_point))) <= 1e-9
+            assert abs(got["outside_point"][0] - centre[0]) > 30.0   # outside along Klipper's long x
+    assert got["box_inside"] is False
+
+    # stiffness, with the arms' compliance: the indices do not depend on the frame, the
+    # matrices K (N/mm) are the thesis's turned into Klipper's axes, T K T^T
+    link = "tube:0.02,0.016,7e10,2.6e10"
+    got, _ = run_json(capsys, "stiffness", *R, "--point", csv(P), "--k", "40", "--link", link)
+    kappa, eta = stiffness_indices(rob, Pt, k=40.0)
+    assert got["stiffness_index"] == pytest.approx(float(kappa), rel=1e-12)
+    assert got["condition_index"] == pytest.approx(float(eta), rel=1e-12)
+    ls = compare_stiffness(rob, Pt, Links(parse_section(link, what="--link"), None, None), k=40.0, unit="mm")
+    T = fr.vector_from_thesis(np.eye(3)).T               # columns: the thesis axes in Klipper's
+    for key, K in (("K_without_links_N_per_mm", ls.without), ("K_with_links_N_per_mm", ls.with_links)):
+        Km = np.array(got[key])
+        assert np.max(np.abs(Km - T @ np.asarray(K) @ T.T)) <= 1e-9 * np.max(np.abs(K))
+        # a displacement along Klipper's x is resisted by Klipper's K: F = K d in its frame
+        d = np.array([0.01, 0.0, 0.0])
+        assert np.allclose(fr.vector_to_thesis(Km @ d), np.asarray(K) @ fr.vector_to_thesis(d), rtol=1e-12)
+    assert got["stiffness_with_links_N_per_mm"] == pytest.approx(float(ls.min_with), rel=1e-12)
+
+    # error at two of the machine's steps: dx, dy, dz along Klipper's axes
+    got, _ = run_json(capsys, "error", *R, "--point", csv(P), "--eps-steps", "2")
+    e = geometric_error(rob, Pt, math.radians(2 * m.step_deg))
+    want = fr.axes_from_thesis([float(e.dx), float(e.dy), float(e.dz)])
+    assert [got["dx"], got["dy"], got["dz"]] == pytest.approx(want, rel=1e-12)
+    assert got["overall"] == pytest.approx(float(e.overall), rel=1e-12)
+    assert got["dx"] != pytest.approx(float(e.dx), rel=1e-3)   # the swap is seen
+
+    # level2: box, targets and grid along Klipper's axes
+    box, acc, grid = [60.0, 40.0, 30.0], [0.5, 0.3, 0.4], [5, 4, 3]
+    got, _ = run_json(capsys, "level2", *R, "--box", csv(box), "--accuracy", csv(acc), "--center", csv(centre),
+                      "--grid", ",".join(map(str, grid)), "--eps-steps", "1")
+    res = level2(rob, fr.axes_to_thesis(acc), box=fr.axes_to_thesis(box), center=fr.to_thesis(centre),
+                 grid=fr.axes_to_thesis(grid))
+    assert got["eps_d_deg"] == pytest.approx(res.eps_d_deg, rel=1e-12)
+    assert got["roots_deg"] == fr.axes_from_thesis(res.as_dict()["roots_deg"])
+    assert got["axis"] == fr.axis_name(res.as_dict()["axis"])
+    assert got["eps_d_steps"] == pytest.approx(res.eps_d_deg / m.step_deg, rel=1e-12)
+
+    # tolerance at the point, with targets along Klipper's axes
+    got, _ = run_json(capsys, "tolerance", *R, "--point", csv(P), "--tol-length", "0.05", "--eps-deg", "0.01",
+                      "--samples", "200", "--accuracy", csv(acc))
+    tol = tl.tolerance_vector(0.05, 0.0, math.radians(0.01))
+    est = tl.workspace_estimates(rob, tol, point=Pt, samples=200, seed=0)
+    for key in ("linear", "worst_case"):
+        d = est[key].as_dict()
+        assert [got[key]["dx"], got[key]["dy"], got[key]["dz"]] == pytest.approx(
+            fr.axes_from_thesis([d["dx"], d["dy"], d["dz"]]), rel=1e-9)
+    mc = est["monte_carlo"].estimate.as_dict()
+    assert [got["monte_carlo"]["dx"], got["monte_carlo"]["dy"]] == pytest.approx([mc["dy"], mc["dx"]], rel=1e-12)
+    allow = tl.allowable_length(rob, fr.axes_to_thesis(acc), points=Pt, eps_rad=math.radians(0.01))
+    assert got["allowable"]["tol_length"] == pytest.approx(allow.tol_length, rel=1e-9)
+    assert got["allowable"]["axis"] == fr.axis_name(allow.axis)
+    # a refusal names Klipper's axis and target, not the thesis's
+    rc, out, err = run(capsys, "tolerance", *R, "--point", csv(P), "--tol-length", "0.05", "--eps-deg", "0.1",
+                       "--accuracy", "0.5,0.02,0.4")
+    assert rc == 2 and out == "" and len(err.splitlines()) == 1, err
+    assert "the y target 0.02" in err, err

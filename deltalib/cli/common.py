@@ -181,6 +181,15 @@ class MachineIO:
         out["dx"], out["dy"] = d["dy"], d["dx"]
         return out
 
+    def matrix(self, K):
+        """A 3 x 3 matrix of the thesis frame's axes that maps displacements to forces (a
+        stiffness, N/mm) in the robot's axes: ``T K T^T``, T's columns the thesis axes in
+        the robot's frame (a quarter turn and a flip of z: every entry keeps its size)."""
+        if self.thesis:
+            return K
+        T = self.frame.vector_from_thesis(np.eye(3)).T
+        return T @ np.asarray(K, float) @ T.T
+
     def axis(self, name: str) -> str:
         return name if self.thesis else self.frame.axis_name(name)
 

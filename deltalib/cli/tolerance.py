@@ -8,6 +8,7 @@ import math
 from functools import partial
 
 from .. import tolerance as tl
+from ..errors import DeltaError
 from .common import (CLIError, StageProgress, _fmt, add_geometry, add_memory_limit, int_triple,
                      machine_io, number, positive_triple, robot_of, triple)
 
@@ -54,7 +55,18 @@ def _to_cli(c, v):
 
 
 def cmd_tolerance(args):
-    """Manufacturing tolerances: the four estimators of the worst-case pose error."""
+    """Manufacturing tolerances: the four estimators of the worst-case pose error; a
+    refusal of the models (thesis axes) is said in the robot's axes, as level2's."""
+    try:
+        return _tolerance(args)
+    except DeltaError as exc:
+        machine = getattr(args, "_machine", None)      # cached once the robot was read
+        if machine is None or machine.frame.is_thesis:
+            raise
+        raise type(exc)(machine.frame.relabel(str(exc))) from None
+
+
+def _tolerance(args):
     for name, attr, _, angular in _OPTIONS:
         v = getattr(args, attr)
         if v < 0:
