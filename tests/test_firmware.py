@@ -395,6 +395,38 @@ def test_smoothieware_fk_agrees_with_its_own_to_1e_9_mm(mirror):
     assert n > 200 and worst <= 1e-9
 
 
+def test_smoothieware_fk_agrees_for_every_key_off_its_default():
+    """Each of delta_e, delta_f, delta_re, delta_rf, delta_z_offset, delta_ee_offs and
+    delta_tool_offset away from the defaults (which the configuration above keeps), with
+    and without the mirror: the import still agrees with the tutorial's kinematics, and
+    export then import returns the same robot."""
+    rng = np.random.default_rng(19)
+    for trial in range(6):
+        v = {"delta_e": rng.uniform(60, 140), "delta_f": rng.uniform(180, 320), "delta_re": rng.uniform(220, 330),
+             "delta_rf": rng.uniform(80, 140), "delta_z_offset": rng.uniform(250, 400),
+             "delta_ee_offs": rng.uniform(0, 30), "delta_tool_offset": rng.uniform(0, 60)}
+        mirror = bool(trial % 2)
+        text = "arm_solution rotary_delta\n" + "".join(f"{k} {x!r}\n" for k, x in v.items()) + \
+            ("delta_mirror_xy true\n" if mirror else "")
+        m = smoothieware.parse(text)
+        assert not any("not given" in n for n in m.notes)
+        shift = v["delta_z_offset"] - v["delta_tool_offset"] - v["delta_ee_offs"]
+        worst, n = 0.0, 0
+        for _ in range(120):
+            th = rng.uniform(-40, 60, 3)
+            Ps = trossen_fk(v["delta_e"], v["delta_f"], v["delta_re"], v["delta_rf"], th, shift, mirror)
+            if Ps is None:
+                continue
+            P = m.frame.from_thesis(fk(m.robot, m.frame.angles_to_thesis(np.radians(th)), backend="numpy"))
+            worst = max(worst, float(np.max(np.abs(P - Ps))))
+            n += 1
+        assert n > 40 and worst <= 1e-9
+        e = smoothieware.export(m)
+        assert e.exact
+        back = smoothieware.parse(e.text)
+        assert back.robot == m.robot and back.frame == m.frame
+
+
 def test_smoothieware_defaults_and_the_older_tool_offset_key():
     m = smoothieware.parse("arm_solution rotary_delta\ntool_offset 20\n")
     assert any("delta_e not given" in n for n in m.notes)
