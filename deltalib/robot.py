@@ -638,8 +638,9 @@ def _centres(L: LegFrames, theta):
 def _centre_rows(robot: Robot, theta) -> list:
     """The sphere centres of :func:`_centres` as nine component rows [x_1, y_1, z_1, x_2,
     ..., z_3], each (m,) for the m angle triples of theta (..., 3)."""
-    t = _rows(theta)
-    t += robot.legs.theta0[:, None]
+    # a new array: _rows returns the caller's own memory when theta is Fortran-ordered
+    # (a column selection such as theta[:, [2, 0, 1]]), which an in-place add would change
+    t = _rows(theta) + robot.legs.theta0[:, None]
     cs, sn = np.cos(t), np.sin(t)
     D, au, aw = robot._arm_terms
     return [D[i, k] + au[i, k] * cs[i] + aw[i, k] * sn[i] for i in range(3) for k in range(3)]

@@ -535,3 +535,18 @@ def test_klippers_calibration_needs_heights():
     xy_only = data._replace(measured=data.measured & [True, True, False])
     with pytest.raises(InputError, match="height"):
         kl.klipper_calibrate(NOMINAL, xy_only, bed_z=80.0)
+
+
+def test_a_calibration_leaves_its_inputs_as_they_were():
+    """The commanded angles of a file in a firmware's frame come as a column selection
+    (Fortran-ordered); nothing the calibration calls may write into them."""
+    true = built(13)
+    theta = cal.poses_in_box(NOMINAL, 30, BOX, seed=13)
+    data = cal.simulate(true, theta, noise=NOISE, seed=13)
+    fortran = data._replace(theta=np.asfortranarray(data.theta))
+    before = fortran.theta.copy()
+    a = cal.calibrate(NOMINAL, fortran, folds=3)
+    np.testing.assert_array_equal(fortran.theta, before)
+    b = cal.calibrate(NOMINAL, data, folds=3)
+    assert a.rms_after == pytest.approx(b.rms_after, rel=1e-9)
+    assert a.validation["rms"] == pytest.approx(b.validation["rms"], rel=1e-9)
