@@ -151,6 +151,91 @@ def test_the_tolerances_as_prior_on_the_command_line(files):
     assert rep["prior"] is True and rep["rank"] == 24
 
 
+def test_a_klipper_robot_is_planned_measured_and_calibrated_in_klippers_frame(files):
+    """A Klipper user plans, measures and calibrates in Klipper's frame: the plan's angles
+    are Klipper's (steppers a, b, c, positive up; checked by Klipper's kinematics as
+    re-derived in test_firmware), the file is filled in with positions in Klipper's frame
+    (mm, z up from the bed; turned from the thesis frame by hand here), and the robot
+    written back keeps Klipper's frame and predicts the built robot."""
+    from test_firmware import EXAMPLE_CFG, klipper_fk
+
+    from deltalib.presets import preset
+    from deltalib.robotfile import load_machine, save_machine
+
+    machine = preset("klipper-example").machine()
+    kfile = files["dir"] / "klipper_robot.toml"
+    save_machine(machine, kfile)
+    plan_csv = files["dir"] / "klipper_plan.csv"
+    p = _run("calibrate", "--robot", kfile, "--plan", "40", "--box", "200,160,100",
+             "--candidates", "800", "--out", plan_csv, "--json")
+    assert p.returncode == 0, p.stderr
+    rep = json.loads(p.stdout)
+    assert rep["rank"] == 24 and rep["frame"]["name"] == "klipper"
+    assert rep["frame"]["actuators_of_legs"] == ["c", "a", "b"]
+    lines = plan_csv.read_text().splitlines()
+    assert lines[0] == HEADER.strip() and len(lines) == 41
+    # the preset is the same robot: the same plan on stdout
+    pre = _run("calibrate", "--preset", "klipper-example", "--plan", "40", "--box", "200,160,100",
+               "--candidates", "800")
+    assert pre.returncode == 0 and pre.stdout == plan_csv.read_text(), pre.stderr
+    s = np.radians([[float(v) for v in line.split(",")[:3]] for line in lines[1:]])
+    pts = np.array([q["point"] for q in rep["poses"]])
+    for si, q in zip(s, pts):   # Klipper's own forward kinematics of Klipper's angles
+        np.testing.assert_allclose(klipper_fk(EXAMPLE_CFG, si), q, atol=1e-7)
+    home = klipper_fk(EXAMPLE_CFG, np.zeros(3))  # the box's default centre: all arms level
+    assert np.all(np.abs(pts - home) <= np.array([100, 80, 50]) + 1e-9)  # the box, Klipper's axes
+    # the robot as built (mm, degrees), measured by an instrument in Klipper's frame
+    true = cal.built_robot(machine.robot, 0.2, math.radians(0.02), math.radians(0.1), seed=4)
+    theta = -s[:, [2, 0, 1]]           # leg 1 = stepper c, 2 = a, 3 = b; Klipper's up = -down
+    P = rb.fk(true, theta)
+    SH, noise = EXAMPLE_CFG["SH"], 0.005
+    klip = np.column_stack([P[:, 1], -P[:, 0], SH - P[:, 2]])
+    klip += np.random.default_rng(4).normal(size=klip.shape) * noise
+    filled = files["dir"] / "klipper_measured.csv"
+    filled.write_text(HEADER + "".join(f"{line[:-3]},{float(x)!r},{float(y)!r},{float(z)!r}\n"
+                                       for line, (x, y, z) in zip(lines[1:], klip)))
+    built_toml = files["dir"] / "klipper_built.toml"
+    q = _run("calibrate", "--robot", kfile, "--measurements", filled, "--out", built_toml,
+             "--json", "--folds", "4")
+    assert q.returncode == 0, q.stderr
+    got = json.loads(q.stdout)
+    assert got["rank"] == 24 and got["frame"]["name"] == "klipper"
+    assert got["rms_after"] < 1.3 * noise < 0.05 * got["rms_before"]
+    assert got["validation"]["rms"] < 2.0 * noise
+    built = load_machine(built_toml)
+    assert built.frame == machine.frame and built.firmware == machine.firmware
+    fresh = cal.poses_in_box(machine.robot, 50, (200, 200, 100), seed=5)
+    assert np.max(np.abs(rb.fk(built.robot, fresh) - rb.fk(true, fresh))) < 5 * noise
+    # fk of the written robot, typed and printed in Klipper's frame, finds what was measured
+    a = _run("fk", "--robot", built_toml, "--theta-deg", ",".join(lines[1].split(",")[:3]),
+             "--json")
+    assert a.returncode == 0, a.stderr
+    assert np.max(np.abs(np.array(json.loads(a.stdout)["point"]) - klip[0])) < 5 * noise
+    # the same file read in the thesis frame is no calibration of this robot
+    thesis = files["dir"] / "klipper_as_thesis.toml"
+    save_robot(machine.robot.replace(frame="thesis"), thesis)
+    t = _run("calibrate", "--robot", thesis, "--measurements", filled, "--folds", "0", "--json")
+    assert t.returncode == 2 or json.loads(t.stdout)["rms_after"] > 100 * noise
+
+
+def test_a_z_probe_in_klippers_frame_keeps_its_heights():
+    """A file in Klipper's frame with z alone measured reads as thesis z (x, y unmeasured),
+    and a file with x alone as thesis y: the mask follows the axes."""
+    from deltalib.presets import preset
+
+    frame = preset("klipper-example").machine().frame
+    text = HEADER + "10,20,30,,,250.5\n-5,0,5,12.5,,\n"
+    data = cal.in_thesis_frame(cal.parse_measurements(text), frame)
+    np.testing.assert_array_equal(data.measured, [[False, False, True], [False, True, False]])
+    assert data.values[0, 2] == pytest.approx(frame.height - 250.5, abs=1e-12)
+    assert data.values[1, 1] == 12.5
+    np.testing.assert_allclose(np.degrees(data.theta), [[-30, -10, -20], [-5, 5, 0]])
+    back = cal.parse_measurements(cal.measurements_csv(data.theta, data.values, frame=frame))
+    np.testing.assert_allclose(back.theta, np.radians([[10, 20, 30], [-5, 0, 5]]), atol=1e-15)
+    np.testing.assert_allclose(back.values[back.measured], [250.5, 12.5], atol=1e-12)
+    assert data.angles_text(0) == "10, 20, 30"
+
+
 # ------------------------------------------------------------------ hostile input
 def _case(name, args, words):
     return pytest.param(name, args, words, id=name)
@@ -265,8 +350,8 @@ CLI_CASES = [
     _case("robot and drawing", ["--robot", "NOMINAL", "--a", "3", "--measurements", "GOOD"],
           ["--robot FILE replaces"]),
     _case("no robot", ["--measurements", "GOOD"], ["the robot is required"]),
-    _case("robot in another frame", ["--robot", "KLIPPER", "--measurements", "GOOD"],
-          ["klipper frame"]),
+    _case("klipper robot without its height", ["--robot", "KLIPPER", "--measurements", "GOOD"],
+          ["base_height", "klipper frame"]),
     _case("memory limit", [*G, "--plan", "10", "--box", "40,40,30", "--candidates", "1000000",
                            "--max-memory-gb", "0.001"], ["of memory"]),
 ]

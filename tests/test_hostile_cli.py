@@ -361,6 +361,8 @@ JSON_RUNS = {
     "cycle static": ["cycle", *G, "--unit", "cm", "--masses", "platform_kg=0.5", "--static"],
     "robot huge": ["robot", *HUGE],
     "calibrate": ["calibrate", *G, "--plan", "10", "--box", "10,10,8", "--candidates", "200"],
+    "calibrate klipper": ["calibrate", "--preset", "klipper-example", "--plan", "10", "--box",
+                          "100,100,60", "--candidates", "200"],
     "design": lambda f: ["design", "--config", str(f["tiny_design"])],
     "atlas": lambda f: ["atlas", "--config", str(f["tiny_atlas"]), "--out", str(f["dir"] / "atlas_out"),
                         "--workers", "1"],

@@ -23,9 +23,9 @@ from .fit import (ALIKE_FRACTION, DEFAULT_FOLDS, LOSSES, Calibration, Calibratio
                   calibrate, cross_validate, fit_parameters, predict_errors, tolerance_prior)
 from .identify import (INDICES, RANK_RTOL, Identifiability, Scaling, identifiability,
                        identification_jacobian, motion_vocabulary, observability, scaling_of)
-from .measurements import (COLUMNS, MeasurementError, Measurements, measurements,
-                           measurements_csv, parse_measurements, read_measurements,
-                           write_measurements)
+from .measurements import (COLUMNS, MeasurementError, Measurements, in_thesis_frame,
+                           measurements, measurements_csv, parse_measurements,
+                           read_measurements, write_measurements)
 from .simulate import built_robot, poses_in_box, probe_bed, simulate
 
 __all__ = [
@@ -34,6 +34,6 @@ __all__ = [
     "identifiability", "Identifiability", "identification_jacobian", "observability",
     "scaling_of", "Scaling", "motion_vocabulary", "RANK_RTOL", "INDICES",
     "Measurements", "MeasurementError", "measurements", "read_measurements",
-    "parse_measurements", "write_measurements", "measurements_csv", "COLUMNS",
+    "parse_measurements", "write_measurements", "measurements_csv", "in_thesis_frame", "COLUMNS",
     "simulate", "probe_bed", "built_robot", "poses_in_box",
 ]

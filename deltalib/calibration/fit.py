@@ -228,7 +228,7 @@ def predict_errors(robot: rb.Robot, data: Measurements) -> np.ndarray:
     if not ok.all():
         k = int(np.argmax(~ok))
         raise CalibrationError(f"{data.where(data.rows[k])}: the robot cannot reach the commanded "
-                               f"angles {', '.join(f'{math.degrees(t):.6g}' for t in data.theta[k])} "
+                               f"angles {data.angles_text(k)} "
                                "degrees (its legs cannot close)")
     return P[data.measured] - data.values[data.measured]
 
@@ -368,7 +368,7 @@ def _check_spread(nominal: rb.Robot, data: Measurements, L: float) -> None:
     if not ok.all():
         k = int(np.argmax(~ok))
         raise CalibrationError(f"{data.where(data.rows[k])}: the nominal robot cannot reach the "
-                               f"commanded angles {', '.join(f'{math.degrees(t):.6g}' for t in data.theta[k])} "
+                               f"commanded angles {data.angles_text(k)} "
                                "degrees (its legs cannot close)")
     span = float(np.max(P.max(axis=0) - P.min(axis=0)))
     if span < ALIKE_FRACTION * L:

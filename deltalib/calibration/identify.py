@@ -105,14 +105,15 @@ def scaling_of(robot: rb.Robot) -> Scaling:
     return Scaling(L, factors)
 
 
-def _pose_rows(robot, theta, source_rows=None, source=""):
+def _pose_rows(robot, data: Measurements):
     """dP/dq at the poses, naming the first pose the robot cannot assemble or is singular at."""
+    theta = data.theta
     P, ok = rb.fk(robot, theta, invalid="nan", backend="numpy")
     if not ok.all():
         k = int(np.argmax(~ok))
-        where = f"{source}, row {int(source_rows[k])}" if source_rows is not None else f"pose {k + 1}"
+        where = data.where(data.rows[k])
         raise MeasurementError(f"{where}: the robot cannot reach the commanded angles "
-                               f"{', '.join(f'{math.degrees(t):.6g}' for t in theta[k])} degrees "
+                               f"{data.angles_text(k)} degrees "
                                "(its legs cannot close)")
     try:
         return rb.pose_sensitivity(robot, theta, points=P), P
@@ -120,7 +121,7 @@ def _pose_rows(robot, theta, source_rows=None, source=""):
         n = (P[:, None, :] - rb._centres(robot.legs, theta)[0]) / robot.legs.b[:, None]
         det = np.abs(rb._det_rows(n))
         k = int(np.argmin(det))
-        where = f"{source}, row {int(source_rows[k])}" if source_rows is not None else f"pose {k + 1}"
+        where = data.where(data.rows[k])
         raise MeasurementError(f"{where}: a singular pose (type II, |det Jp| = {det[k]:.2g}): "
                                "the parameters do not move it smoothly; leave it out") from None
 
@@ -130,7 +131,7 @@ def identification_jacobian(robot: rb.Robot, data: Measurements, *, points: bool
     ``data``, rows of the measured coordinates pose by pose (x, y, z), in the robot's
     units (length per length, length per radian); with ``points`` also the predicted
     positions (n, 3)."""
-    S, P = _pose_rows(robot, data.theta, data.rows, data.source)
+    S, P = _pose_rows(robot, data)
     J = S[data.measured]  # (m, 33), pose-major, x before y before z
     return (J, P) if points else J
 

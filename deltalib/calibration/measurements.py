@@ -20,6 +20,16 @@ measured again with another result is kept), a file that is not UTF-8 text, an e
 file or one with only its header.  (Angles written in radians by mistake are caught where
 the robot is known, by :func:`deltalib.calibration.calibrate`.)  :func:`write_measurements`
 writes the same format, every number with the digits that read back to the same double.
+
+**The robot's frame.**  A robot imported from firmware keeps its firmware's frame
+(:mod:`deltalib.frames`): its user commands the firmware's angles (Klipper's steppers a, b,
+c, positive up) and measures in the firmware's frame (Klipper's: mm, z up from the bed).
+Such a file is read as it is written and then turned into the thesis frame the models
+compute in by :func:`in_thesis_frame` (angles reordered and signed, positions turned and
+shifted, the measured mask following x and y where the frame swaps them); its
+:attr:`Measurements.frame` remembers the file's frame, so that a message shows the
+angles as the file gives them.  ``write_measurements(..., frame=)`` writes thesis-frame
+poses in the robot's frame.
 """
 
 from __future__ import annotations
@@ -38,7 +48,7 @@ from ..errors import InputError
 
 __all__ = ["COLUMNS", "ANGLE_COLUMNS", "COORDINATE_COLUMNS", "MAX_ANGLE_DEG", "MAX_ROWS",
            "MAX_BYTES", "Measurements", "MeasurementError", "measurements", "read_measurements",
-           "parse_measurements", "write_measurements", "measurements_csv"]
+           "parse_measurements", "write_measurements", "measurements_csv", "in_thesis_frame"]
 
 ANGLE_COLUMNS = ("theta1_deg", "theta2_deg", "theta3_deg")
 COORDINATE_COLUMNS = ("x", "y", "z")
@@ -63,13 +73,17 @@ class Measurements(NamedTuple):
     ``theta`` (n, 3): commanded angles, radians; ``values`` (n, 3): measured x, y, z in the
     robot's unit (NaN where not measured); ``measured`` (n, 3) bool: which coordinates
     were measured; ``rows`` (n,): the file's line number of each pose (or 1-based
-    indices for arrays); ``source``: the file's name (or a description)."""
+    indices for arrays); ``source``: the file's name (or a description); ``frame``: the
+    :class:`deltalib.frames.Frame` the file was written in when it was not the thesis
+    frame (``theta`` and ``values`` are the thesis frame's all the same, see
+    :func:`in_thesis_frame`), else None."""
 
     theta: np.ndarray
     values: np.ndarray
     measured: np.ndarray
     rows: np.ndarray
     source: str
+    frame: object = None
 
     @property
     def n_poses(self) -> int:
@@ -84,11 +98,17 @@ class Measurements(NamedTuple):
         """The poses ``index`` (an index array or a boolean mask)."""
         index = np.asarray(index)
         return Measurements(self.theta[index], self.values[index], self.measured[index],
-                            self.rows[index], self.source)
+                            self.rows[index], self.source, self.frame)
 
     def where(self, row: int) -> str:
         """How a message names pose ``row`` (its file row)."""
         return f"{self.source}, row {int(row)}"
+
+    def angles_text(self, k: int) -> str:
+        """Pose ``k``'s commanded angles as the file gives them (degrees, the file's frame:
+        order and sign), for a message."""
+        th = self.theta[k] if self.frame is None else self.frame.angles_from_thesis(self.theta[k])
+        return ", ".join(f"{math.degrees(float(t)):.6g}" for t in th)
 
 
 def measurements(theta, values, *, source: str = "measurements") -> Measurements:
@@ -122,6 +142,18 @@ def measurements(theta, values, *, source: str = "measurements") -> Measurements
             raise MeasurementError(f"{source}, pose {k + 1}: no coordinate measured (x, y and z "
                                    "all NaN)")
     return Measurements(th, val, measured, rows, source)
+
+
+def in_thesis_frame(data: Measurements, frame) -> Measurements:
+    """``data`` as read from a file written in ``frame`` (a :class:`deltalib.frames.Frame`:
+    angles in the machine's actuator order and sign, positions in its frame), in the
+    thesis frame; the identity for the thesis frame.  Exact but for the z shift, which
+    rounds once (:mod:`deltalib.frames`)."""
+    if frame is None or frame.is_thesis:
+        return data
+    theta = np.ascontiguousarray(frame.angles_to_thesis(data.theta))
+    values = np.ascontiguousarray(frame.to_thesis(data.values))  # NaN stays NaN, axis by axis
+    return Measurements(theta, values, ~np.isnan(values), data.rows.copy(), data.source, frame)
 
 
 def _decode(data: bytes, source: str) -> str:
@@ -269,11 +301,17 @@ def _num(v: float) -> str:
     return "" if math.isnan(v) else repr(float(v))
 
 
-def measurements_csv(theta, values=None) -> str:
+def measurements_csv(theta, values=None, *, frame=None) -> str:
     """The text of a measurement file: ``theta`` (n, 3) radians; ``values`` (n, 3) with NaN
-    for what was not measured, or None for a plan (x, y, z left empty to fill in)."""
-    th = np.rad2deg(np.asarray(theta, float))
+    for what was not measured, or None for a plan (x, y, z left empty to fill in).  With
+    ``frame`` (a :class:`deltalib.frames.Frame`) ``theta`` and ``values`` are the thesis
+    frame's and are written in that frame (the machine's angles and positions)."""
+    th = np.asarray(theta, float)
     val = np.full(th.shape, np.nan) if values is None else np.asarray(values, float)
+    if frame is not None and not frame.is_thesis:
+        th = frame.angles_from_thesis(th)
+        val = frame.from_thesis(val)
+    th = np.rad2deg(th)
     out = io.StringIO()
     out.write(",".join(COLUMNS) + "\n")
     for t, v in zip(th, val):
@@ -281,11 +319,11 @@ def measurements_csv(theta, values=None) -> str:
     return out.getvalue()
 
 
-def write_measurements(path, theta, values=None) -> None:
-    """Write :func:`measurements_csv` to ``path`` atomically (a temporary file in the same
-    folder, then renamed over it)."""
+def write_measurements(path, theta, values=None, *, frame=None) -> None:
+    """Write :func:`measurements_csv` (in ``frame``, by default the thesis frame) to
+    ``path`` atomically (a temporary file in the same folder, then renamed over it)."""
     path = Path(path)
-    text = measurements_csv(theta, values)
+    text = measurements_csv(theta, values, frame=frame)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:

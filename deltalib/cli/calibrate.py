@@ -22,6 +22,16 @@ Plan::
 writes N poses of the usable workspace that maximise an observability index (D-optimal by
 default) as a measurement file with x, y, z left empty, to fill in (on stdout without
 ``--out``).
+
+The robot's frame: a robot imported from firmware (``--robot`` of a file with ``frame =
+"klipper"``, ``--preset klipper-example``) is calibrated as its user works with it: the
+measurement file's angles are the firmware's (Klipper's steppers a, b, c, positive up) and
+its positions the firmware frame's (mm, z up from the bed); a plan's ``--box`` and
+``--center`` are typed, and its poses written, in that frame; the identified robot is
+written with the same frame and ``[firmware]`` table, so that every other command reads
+and prints it in the same frame again (:func:`deltalib.cli.common.machine_io`).  The
+report's ``parameters`` are the robot file's (the per-leg model, legs numbered as in the
+file; ``frame`` says which actuator each leg is).
 """
 
 from __future__ import annotations
@@ -32,8 +42,8 @@ import sys
 
 import numpy as np
 
-from .common import (CLIError, StageProgress, _fmt, add_geometry, add_memory_limit, number,
-                     positive_triple, robot_of, triple)
+from .common import (CLIError, StageProgress, _fmt, add_geometry, add_memory_limit, machine_io,
+                     machine_of, number, positive_triple, robot_of, triple)
 
 __all__ = ["register", "cmd_calibrate"]
 
@@ -118,23 +128,46 @@ def _save(path: str, write) -> None:
         raise CLIError(f"cannot write --out {path!r}: {exc.strerror or exc}") from None
 
 
+def _frame_report(frame) -> dict:
+    """The report's ``frame``: the frame the measurements and plans are in, and which of
+    the machine's actuators each leg of the report's parameters is."""
+    return {"name": frame.name, "description": frame.describe(),
+            "actuators_of_legs": [frame.actuators[frame.order[i]] for i in range(3)]}
+
+
+def _machine_words(text: str, frame) -> str:
+    """A thesis-frame description of an unseen motion ("moved along x", "about the y
+    axis") with the axes named as the robot's frame names them."""
+    if frame.is_thesis or not frame.axis_swap:
+        return text
+    import re
+
+    text = re.sub(r"\balong ([xy])\b", lambda m: f"along {frame.axis_name(m.group(1))}", text)
+    return re.sub(r"\bthe ([xy]) axis\b", lambda m: f"the {frame.axis_name(m.group(1))} axis", text)
+
+
 def _calibrate(args, robot):
-    from ..calibration import calibrate, read_measurements
-    from ..robotfile import save_robot
+    from ..calibration import calibrate, in_thesis_frame, read_measurements
+    from ..robotfile import save_machine
 
     if args.out is not None and args.out.lower().endswith(".csv"):
         raise CLIError(f"--out {args.out!r}: a calibration writes the identified robot as a robot "
                        "file (TOML, e.g. built.toml); --out FILE.csv is for --plan")
-    data = read_measurements(args.measurements)
+    machine = machine_of(args)
+    # the file is written in the robot's frame: the firmware's angles and positions
+    data = in_thesis_frame(read_measurements(args.measurements), machine.frame)
     prior = _prior(args, robot)
     progress = _progress(args)
     result = calibrate(robot, data, loss=args.loss, folds=args.folds, seed=args.seed,
                        rtol=args.rtol, f_scale=args.f_scale, prior_std=prior, noise=args.noise,
                        progress=progress)
     out = result.report()
+    out["unidentifiable"] = [_machine_words(w, machine.frame) for w in out["unidentifiable"]]
+    out["frame"] = _frame_report(machine.frame)
     if args.out is not None:
-        _save(args.out, lambda p: save_robot(result.robot, p, name="calibrated robot",
-                                             source=f"deltalib calibrate of {args.measurements}"))
+        built = machine.replace(robot=result.robot, name="calibrated robot",
+                                source=f"deltalib calibrate of {args.measurements}", notes=())
+        _save(args.out, lambda p: save_machine(built, p))
         out["robot_file"] = args.out
     return out, _calibration_text(result, out)
 
@@ -143,8 +176,13 @@ def _calibration_text(result, out) -> str:
     unit = result.nominal.unit or "robot unit"
     lines = [f"calibrated from {out['n_poses']} poses ({out['n_values']} measured coordinates): "
              f"rank {out['rank']} of {out['n_parameters']} parameters"
-             + (" (tolerances as prior)" if out["prior"] else ""),
-             f"{'parameter':<18} {'leg':>3} {'nominal':>14} {'value':>14} {'std':>11}  identified"]
+             + (" (tolerances as prior)" if out["prior"] else "")]
+    fr = out["frame"]
+    if fr["name"] != "thesis":
+        lines.append(f"poses read in the robot's {fr['description']}; the parameters are the "
+                     f"robot file's, legs 1, 2, 3 = {', '.join(fr['actuators_of_legs'])}")
+    lines += [
+              f"{'parameter':<18} {'leg':>3} {'nominal':>14} {'value':>14} {'std':>11}  identified"]
     for p in out["parameters"]:
         std = "-" if p["std"] is None else f"{p['std']:.3g}"
         lines.append(f"{p['name']:<18} {p['leg']:>3} {_fmt(p['nominal']):>14} {_fmt(p['value']):>14} "
@@ -175,33 +213,35 @@ def _plan(args, robot):
     if args.out is not None and args.out.lower().endswith(".toml"):
         raise CLIError(f"--out {args.out!r}: a plan is a measurement file (CSV, e.g. plan.csv)")
     progress = _progress(args)
-    p = plan(robot, args.plan, args.box, args.center, index=args.index, seed=args.seed,
-             z_only=args.z_only, n_candidates=args.candidates, min_type1=args.min_type1,
-             min_type2=args.min_type2, progress=progress)
+    frame, io = machine_of(args).frame, machine_io(args)
+    # the box and its centre are typed in the robot's frame, the poses written in it
+    p = plan(robot, args.plan, io.axes(args.box), io.point(args.center), index=args.index,
+             seed=args.seed, z_only=args.z_only, n_candidates=args.candidates,
+             min_type1=args.min_type1, min_type2=args.min_type2, progress=progress)
     out = {"n_poses": int(len(p.theta)), "index": p.index, "index_value": p.value,
            "observability": p.observability, "rank": p.rank, "fixed": p.fixed,
-           "unidentifiable": p.unidentifiable, "candidates": p.candidates, "sweeps": p.sweeps,
-           "z_only": p.z_only, "seed": args.seed,
-           "poses": [{"theta_deg": [float(t) for t in np.rad2deg(th)], "point": [float(c) for c in pt]}
+           "unidentifiable": [_machine_words(w, frame) for w in p.unidentifiable],
+           "candidates": p.candidates, "sweeps": p.sweeps,
+           "z_only": p.z_only, "seed": args.seed, "frame": _frame_report(frame),
+           "poses": [{"theta_deg": [float(t) for t in np.rad2deg(io.theta_out(th))],
+                      "point": [float(c) for c in io.point_out(pt)]}
                      for th, pt in zip(p.theta, p.points)]}
     summary = (f"planned {len(p.theta)} poses of {p.candidates} usable candidates "
                f"({'z only' if p.z_only else 'x, y, z'} measured): {p.index} = {p.value:.4g}, "
                f"rank {p.rank} of 33")
+    if not frame.is_thesis:
+        summary += f"; poses in the robot's {frame.describe()}"
     if args.out is not None:
-        _save(args.out, lambda f: write_measurements(f, p.theta))
+        _save(args.out, lambda f: write_measurements(f, p.theta, frame=frame))
         out["plan_file"] = args.out
         return out, summary + f"\nplan written to {args.out} (fill in x, y, z as measured)"
     if not args.json:
         print(summary, file=sys.stderr)
-    return out, measurements_csv(p.theta).rstrip("\n")
+    return out, measurements_csv(p.theta, frame=frame).rstrip("\n")
 
 
 def cmd_calibrate(args):
-    robot = robot_of(args)
-    if robot.frame != "thesis":
-        raise CLIError(f"the robot is stated in the {robot.frame} frame; calibrate reads and writes "
-                       "poses in the thesis frame (z down from the base, angles positive down): "
-                       "give the robot in the thesis frame")
+    robot = robot_of(args)  # in its own frame: poses are read and written in it (module)
     if (args.measurements is None) == (args.plan is None):
         raise CLIError("give --measurements FILE.csv to calibrate, or --plan N --box LX,LY,LZ to "
                        "plan the poses to measure (not both)")
@@ -234,8 +274,9 @@ def register(command) -> None:
     add_geometry(p)
     p.add_argument("--measurements", metavar="FILE.csv",
                    help="measurement file: header theta1_deg,theta2_deg,theta3_deg,x,y,z, one row per "
-                   "pose (commanded angles, measured position in the robot's frame and unit; an "
-                   "empty cell for a coordinate not measured)")
+                   "pose (commanded angles, measured position in the robot's frame and unit: a "
+                   "Klipper robot's angles are its steppers a, b, c, positive up; an empty cell "
+                   "for a coordinate not measured)")
     p.add_argument("--out", metavar="FILE",
                    help="calibration: write the identified robot as a robot file (TOML); plan: write "
                    "the planned poses as a measurement file (CSV) to fill in")
@@ -263,9 +304,9 @@ def register(command) -> None:
                    "(robot's unit; default: estimated by the plain fit)")
     p.add_argument("--plan", type=_positive_int, metavar="N", help="plan N poses to measure")
     p.add_argument("--box", type=positive_triple, metavar="LX,LY,LZ",
-                   help="plan: the box to measure in (edge lengths)")
+                   help="plan: the box to measure in (edge lengths along the robot's axes)")
     p.add_argument("--center", type=triple, metavar="X,Y,Z",
-                   help="plan: the box's centre (default: the home position)")
+                   help="plan: the box's centre in the robot's frame (default: the home position)")
     p.add_argument("--index", choices=INDICES, default="O1",
                    help="plan: the observability index to maximise (default O1, D-optimal)")
     p.add_argument("--z-only", action="store_true",
