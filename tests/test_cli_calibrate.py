@@ -79,6 +79,12 @@ def files(tmp_path_factory):
     near = cal.simulate(short, np.radians(np.random.default_rng(3).uniform(-20, 20, (12, 3))))
     srows = cal.measurements_csv(near.theta, near.values).splitlines()
     csv("unreachable.csv", "\n".join(srows[:3] + ["-118,-71,-9,0,0,40"] + srows[3:]) + "\n")
+    # positions that no robot near the nominal one explains: z written with the wrong sign
+    # (measured upwards), and each row's position taken from another row
+    flipped = good.values * [1.0, 1.0, -1.0]
+    csv("z_upwards.csv", cal.measurements_csv(good.theta, flipped))
+    shuffled = good.values[np.random.default_rng(0).permutation(len(good.values))]
+    csv("shuffled.csv", cal.measurements_csv(good.theta, shuffled))
     f["klipper"] = tmp / "klipper.toml"
     save_robot(NOMINAL.replace(frame="klipper"), f["klipper"])
     f["a_dir"] = tmp / "a_dir"
@@ -264,6 +270,9 @@ FILE_CASES = [
     _case("too few poses", "few.csv", ["too few poses"]),
     _case("poses all alike", "alike.csv", ["all alike"]),
     _case("unreachable pose", "unreachable.csv", ["row 4", "cannot reach"]),
+    _case("fit does not converge (z upwards)", "z_upwards.csv", ["does not converge"]),
+    _case("fit does not converge (positions of other rows)", "shuffled.csv",
+          ["did not converge", "turns singular"]),
     _case("missing file", "nonexistent.csv", ["does not exist"]),
     _case("a directory", "a_dir", ["is a directory"]),
 ]
@@ -379,5 +388,6 @@ def test_hostile_command_lines_are_one_line_and_status_2(name, args, words, cli_
 def test_the_tables_cover_the_issues_classes():
     names = " ".join(c.values[0] for c in FILE_CASES)
     for word in ("missing column", "text in a number", "NaN", "infinite", "measuring nothing",
-                 "duplicated row", "radians", "not UTF-8", "empty file"):
+                 "duplicated row", "radians", "not UTF-8", "empty file", "too few poses",
+                 "all alike", "unreachable pose", "fit does not converge"):
         assert word in names, word

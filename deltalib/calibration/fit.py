@@ -177,7 +177,18 @@ def fit_parameters(nominal: rb.Robot, data: Measurements, identified, *, loss: s
     r = P[data.measured] - data.values[data.measured]
     q = nominal.vector()
     q[cols] += res.x * scaling.factors[cols]
-    return Fit(q, r, jac(res.x)[:len(r)] if prior_std is None else jac(res.x), nfev, int(res.status))
+    J = jac(res.x)
+    if prior_std is None:
+        J = J[:len(r)]
+    # the covariance needs a regular Jacobian at the solution (with a prior its rows keep it so)
+    sv = np.linalg.svd(J, compute_uv=False) if len(cols) else np.ones(1)
+    if not (np.all(np.isfinite(sv)) and sv[-1] > RANK_RTOL * sv[0]):
+        raise CalibrationError(f"{data.source}: the least-squares fit did not converge to a robot "
+                               "that explains the data: it ends where the measurements no longer "
+                               "identify its parameters (the identification Jacobian turns singular); "
+                               "check that the nominal robot is the one measured and that each row's "
+                               "position belongs to its angles")
+    return Fit(q, r, J, nfev, int(res.status))
 
 
 def _solve(fun, jac, x0, loss, f_scale, max_nfev, data):
