@@ -550,3 +550,51 @@ def test_a_calibration_leaves_its_inputs_as_they_were():
     b = cal.calibrate(NOMINAL, data, folds=3)
     assert a.rms_after == pytest.approx(b.rms_after, rel=1e-9)
     assert a.validation["rms"] == pytest.approx(b.validation["rms"], rel=1e-9)
+
+
+# ------------------------------------------------------------------ Ctrl-C
+def _interrupted_in(excinfo) -> list[str]:
+    return [entry.name for entry in excinfo.traceback]
+
+
+def test_ctrl_c_stops_the_fit_the_validation_and_the_exchange_at_their_safe_points():
+    """A signal recorded by the command line's handlers is raised at the next safe point:
+    the least squares' next trial robot, the validation's next fold, the exchange's next
+    design point (deltalib.interrupt)."""
+    import os
+    import signal
+
+    from deltalib import interrupt
+
+    true = built(14)
+    data = cal.simulate(true, cal.poses_in_box(NOMINAL, 30, BOX, seed=14), noise=NOISE, seed=14)
+    folds_done = []
+
+    def progress(stage, i, n):
+        folds_done.append(i)
+        os.kill(os.getpid(), signal.SIGINT)   # Ctrl-C once the first fold is done
+
+    with interrupt.handlers():
+        with pytest.raises(KeyboardInterrupt) as info:
+            cal.calibrate(NOMINAL, data, folds=3, progress=progress)
+    assert folds_done == [1]
+    assert _interrupted_in(info)[-2:] == ["cross_validate", "check"]   # the next fold
+    with interrupt.handlers():
+        os.kill(os.getpid(), signal.SIGINT)
+        with pytest.raises(KeyboardInterrupt) as info:
+            cal.calibrate(NOMINAL, data, folds=0)
+    assert _interrupted_in(info)[-2:] == ["evaluate", "check"]   # the fit's first trial
+    cands = pl.candidates(NOMINAL, BOX, n=300)
+    with interrupt.handlers():
+        os.kill(os.getpid(), signal.SIGINT)
+        with pytest.raises(KeyboardInterrupt) as info:
+            pl.plan(NOMINAL, 12, BOX, cands=cands)
+    assert _interrupted_in(info)[-2:] == ["_exchange_d", "check"]
+    B = pl._blocks(NOMINAL, cands.theta, np.arange(24), False)   # the O2-O4 exchange
+    with interrupt.handlers():
+        os.kill(os.getpid(), signal.SIGINT)
+        with pytest.raises(KeyboardInterrupt) as info:
+            pl._exchange_index(B, np.arange(12), "O3", 5)
+    assert _interrupted_in(info)[-2:] == ["_exchange_index", "check"]
+    # after it, a run completes: nothing is left recorded
+    assert cal.calibrate(NOMINAL, data, folds=0).identifiability.rank == 24

@@ -37,6 +37,11 @@ Refusals (:class:`CalibrationError`, one line): too few measured coordinates for
 identified parameters (also in a training fold), poses all alike, a pose the nominal
 robot cannot reach or that is singular, a fit that does not converge.  Errors are in the
 robot's unit; RMS and maxima are over all measured coordinates (scalars), not per pose.
+
+Ctrl-C (:mod:`deltalib.interrupt`): the safe points are each new trial robot the least
+squares evaluates (a model evaluation: numpy, no compiled code) and each fold of the
+validation; :func:`calibrate` runs inside :func:`deltalib.interrupt.deferred`, so that a
+notebook's Ctrl-C stops it there too.
 """
 
 from __future__ import annotations
@@ -47,7 +52,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy import optimize
 
-from .. import budget
+from .. import budget, interrupt
 from .. import robot as rb
 from ..errors import DeltaError, SingularityError
 from .identify import RANK_RTOL, Identifiability, identifiability, scaling_of
@@ -98,6 +103,7 @@ def _model(nominal: rb.Robot, data: Measurements, cols, scaling):
     def evaluate(x):
         key = x.tobytes()
         if cache.get("key") != key:
+            interrupt.check()  # a safe point: each new trial robot of the least squares
             q = q0.copy()
             q[cols] += x * s
             try:
@@ -261,6 +267,7 @@ def cross_validate(nominal: rb.Robot, data: Measurements, identified, folds: int
     parts = np.array_split(np.random.default_rng(seed).permutation(n), folds)
     held, fold_rms, fold_max, fold_poses = [], [], [], []
     for k, part in enumerate(parts):
+        interrupt.check()  # a safe point: between two folds
         train = np.setdiff1d(np.arange(n), part)
         sub = data.subset(train)
         if sub.n_values <= p:
@@ -406,6 +413,7 @@ def tolerance_prior(tol_length: float, tol_angle_rad: float, tol_theta0_rad: flo
     return half / math.sqrt(3.0)
 
 
+@interrupt.deferring
 def calibrate(nominal: rb.Robot, data: Measurements, *, loss: str = "linear",
               folds: int = DEFAULT_FOLDS, seed=0, rtol: float = RANK_RTOL,
               f_scale: float | None = None, prior_std=None, noise: float | None = None,

@@ -51,6 +51,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .. import interrupt
 from .. import robot as rb
 from ..errors import InputError
 from .measurements import Measurements
@@ -301,6 +302,7 @@ def coordinate_descent(adjust, params: dict, error, *, threshold: float = 1e-5,
     evaluations = 1
     rounds = 0
     while sum(step.values()) > threshold and rounds < max_rounds:
+        interrupt.check()  # a safe point: each round of the descent
         rounds += 1
         for name in adjust:
             orig = params[name]

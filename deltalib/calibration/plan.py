@@ -20,6 +20,10 @@ candidates can identify:
 The start is a seeded random choice (``seed``); a plan is a local optimum of the exchange,
 so another seed may give another plan of nearly the same index.  :func:`random_index`
 gives, for comparison, the index of random choices from the same candidates.
+
+Ctrl-C (:mod:`deltalib.interrupt`): a safe point before each design point's exchange in
+every sweep (numpy, no compiled code); :func:`plan` runs inside
+:func:`deltalib.interrupt.deferred`.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import budget
+from .. import budget, interrupt
 from .. import robot as rb
 from ..errors import InputError
 from ..geometry import as_points
@@ -171,6 +175,7 @@ def _exchange_d(B, design, max_sweeps):
     for sweeps in range(1, max_sweeps + 1):
         swapped = False
         for pos in range(len(design)):
+            interrupt.check()  # a safe point: each design point of each sweep
             if stale:
                 Minv = np.linalg.inv(M + ridge * np.eye(p))
                 BM = (Bf @ Minv).reshape(C, d, p)              # (C, d, p)
@@ -211,6 +216,7 @@ def _exchange_index(B, design, name, max_sweeps):
     for sweeps in range(1, max_sweeps + 1):
         swapped = False
         for pos in range(n):
+            interrupt.check()  # a safe point: each design point of each sweep
             k = design[pos]
             base = M - B[k].T @ B[k]
             try:
@@ -235,6 +241,7 @@ def _exchange_index(B, design, name, max_sweeps):
     return design, sweeps
 
 
+@interrupt.deferring
 def plan(robot: rb.Robot, n: int, box, center=None, *, index: str = "O1", seed=0,
          z_only: bool = False, n_candidates: int = DEFAULT_CANDIDATES,
          min_type1: float = MIN_TYPE1, min_type2: float = MIN_TYPE2, max_sweeps: int = 50,
