@@ -121,6 +121,13 @@ def test_a_calibration_writes_a_robot_file_that_every_command_reads(files):
     text = _run("calibrate", *G, "--measurements", files["good"], "--folds", "0")
     assert text.returncode == 0 and "rank 24 of 33" in text.stdout
     assert "radially" in text.stdout and "fixed at nominal" in text.stdout
+    # a robust loss, and the default 5-fold validation
+    r = _run("calibrate", *G, "--measurements", files["good"], "--loss", "soft_l1", "--json")
+    assert r.returncode == 0, r.stderr
+    robust = json.loads(r.stdout)
+    assert robust["loss"] == "soft_l1" and robust["validation"]["folds"] == 5
+    assert sum(robust["validation"]["fold_poses"]) == 40
+    assert robust["rms_after"] < 0.1 * robust["rms_before"]
 
 
 def test_a_plan_is_a_measurement_file_to_fill_in(files):
@@ -184,6 +191,16 @@ def test_a_klipper_robot_is_planned_measured_and_calibrated_in_klippers_frame(fi
     pre = _run("calibrate", "--preset", "klipper-example", "--plan", "40", "--box", "200,160,100",
                "--candidates", "800")
     assert pre.returncode == 0 and pre.stdout == plan_csv.read_text(), pre.stderr
+    # --center is typed in Klipper's frame: its home, given, is the default's plan
+    home = klipper_fk(EXAMPLE_CFG, np.zeros(3))
+    cen = _run("calibrate", "--preset", "klipper-example", "--plan", "40", "--box", "200,160,100",
+               "--candidates", "800", "--center", ",".join(repr(float(v)) for v in home))
+    assert cen.returncode == 0, cen.stderr
+
+    def angles(text):
+        return np.array([[float(v) for v in line.split(",")[:3]] for line in text.splitlines()[1:]])
+
+    np.testing.assert_allclose(angles(cen.stdout), angles(pre.stdout), atol=1e-9)
     s = np.radians([[float(v) for v in line.split(",")[:3]] for line in lines[1:]])
     pts = np.array([q["point"] for q in rep["poses"]])
     for si, q in zip(s, pts):   # Klipper's own forward kinematics of Klipper's angles
