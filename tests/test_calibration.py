@@ -476,8 +476,8 @@ def test_the_klipper_model_matches_its_description_and_our_robot_of_it():
             spos_cmd[j] = -t[leg]
         spos = [abs1[j] - (abs0[j] - spos_cmd[j]) for j in range(3)]
         ref = klipper_position(cfg, spos)
-        w = complex(p[0], -p[1]) * complex(math.cos(math.pi / 6), math.sin(math.pi / 6)) * 10
-        np.testing.assert_allclose(ref, [w.real, w.imag, 10 * (bed - p[2])], atol=1e-9)
+        # Klipper's frame (CONVENTIONS.md): x_K = y, y_K = -x, z up from the bed; in mm
+        np.testing.assert_allclose(ref, [10 * p[1], -10 * p[0], 10 * (bed - p[2])], atol=1e-9)
     # the descent's fast height model is the general one
     since = abs0[None, :] - np.array([[-t[list(kl.STEPPER_OF_LEG).index(j)] for j in range(3)]
                                       for t in theta])
@@ -524,8 +524,12 @@ def test_klippers_calibration_recovers_a_robot_that_its_parameters_describe():
     data = cal.probe_bed(true, NOMINAL, xy, bed)
     fit = kl.klipper_calibrate(NOMINAL, data, bed_z=bed)
     got = fit.config.params()
+    # the descent stops on the sum of its steps (1e-5), not on the parameters: along the
+    # direction heights on one plane barely see (the shoulder height against the three
+    # endstops together) it stops a few micrometres off, with the heights fitted closely
     for name in kl.BASIC:
-        assert got[name] == pytest.approx(params[name], abs=2e-3), name
+        assert got[name] == pytest.approx(params[name], abs=3e-3), name
+    assert math.sqrt(fit.error / len(xy)) < 1e-4   # mm
     assert fit.adjusted == kl.BASIC and kl.klipper_calibrate(
         NOMINAL, data, bed_z=bed, extended=True).adjusted == kl.EXTENDED
 

@@ -36,12 +36,12 @@ the bed and over W_P can be compared with :func:`deltalib.calibration.calibrate`
 seven-parameter set is fitted to the same heights (Klipper itself adds its three extra
 parameters only with the test object's distances).
 
-**The frames.**  A thesis-frame point (x, y, z) (z down from the base) is, in Klipper's frame,
-x_K + i y_K = k e^{i 30 deg} (x - i y), z_K = k (H0 - z): a rotation (x and y mirrored with
-z, turned by 30 degrees) with k the millimetres per robot unit and H0 the bed's thesis z
-(the bed is z_K = 0).  Leg i at phi_i then stands at Klipper's angle 30 deg - phi_i: legs
-1, 2, 3 are steppers a, c, b (:data:`STEPPER_OF_LEG`); an arm angle t (thesis, positive
-down) is -t in Klipper's.
+**The frames.**  Klipper's frame is :mod:`deltalib.frames`' ``klipper`` one, scaled to mm
+and with the bed at z_K = 0: a thesis-frame point (x, y, z) (z down from the base) is
+x_K = k y, y_K = -k x, z_K = k (H0 - z), with k the millimetres per robot unit and H0 the
+bed's thesis z.  Leg i at phi_i then stands at Klipper's angle phi_i - 90 deg: legs 1, 2,
+3 are steppers c, a, b (:data:`STEPPER_OF_LEG`); an arm angle t (thesis, positive down)
+is -t in Klipper's.
 """
 
 from __future__ import annotations
@@ -64,7 +64,7 @@ __all__ = ["BASIC", "EXTENDED", "STEPPER_OF_LEG", "DEFAULT_ANGLES", "KlipperConf
 BASIC = ("shoulder_height", "endstop_a", "endstop_b", "endstop_c")
 EXTENDED = BASIC + ("shoulder_radius", "angle_a", "angle_b")
 #: Klipper's stepper (0 a, 1 b, 2 c) of each thesis leg, under the frame map of the module.
-STEPPER_OF_LEG = (0, 2, 1)
+STEPPER_OF_LEG = (2, 0, 1)
 #: Klipper's default tower angles of steppers a, b, c, degrees.
 DEFAULT_ANGLES = (30.0, 150.0, 270.0)
 #: Millimetres per unit of a robot's stated unit.
@@ -258,7 +258,7 @@ def klipper_config(nominal: rb.Robot, *, bed_z: float, endstop_deg: float = -20.
     k = _mm_per_unit(nominal, mm_per_unit)
     ang = [0.0] * 3
     for leg, j in enumerate(STEPPER_OF_LEG):
-        ang[j] = (30.0 - math.degrees(float(v["phi"][leg]))) % 360.0
+        ang[j] = (math.degrees(float(v["phi"][leg])) - 90.0) % 360.0
     arms = [0.0] * 3
     rods = [0.0] * 3
     for leg, j in enumerate(STEPPER_OF_LEG):
@@ -280,7 +280,7 @@ def klipper_robot(nominal: rb.Robot, cfg: KlipperConfig, *, bed_z: float,
     d_end = _abs_endstops(reference) - _abs_endstops(cfg)
     kw = {p: np.array(getattr(nominal, p), float) for p in rb.PARAMETERS}
     for leg, j in enumerate(STEPPER_OF_LEG):
-        phi = math.radians(30.0 - cfg.angles[j])
+        phi = math.radians(cfg.angles[j] + 90.0)
         phi = float(nominal.phi[leg]) + (phi - float(nominal.phi[leg]) + math.pi) % (2 * math.pi) - math.pi
         kw["phi"][leg] = phi
         kw["psi"][leg] = phi
