@@ -181,8 +181,8 @@ def _calibration_text(result, out) -> str:
     if fr["name"] != "thesis":
         lines.append(f"poses read in the robot's {fr['description']}; the parameters are the "
                      f"robot file's, legs 1, 2, 3 = {', '.join(fr['actuators_of_legs'])}")
-    lines += [
-              f"{'parameter':<18} {'leg':>3} {'nominal':>14} {'value':>14} {'std':>11}  identified"]
+    lines.append(f"{'parameter':<18} {'leg':>3} {'nominal':>14} {'value':>14} {'std':>11}  "
+                 "identified")
     for p in out["parameters"]:
         std = "-" if p["std"] is None else f"{p['std']:.3g}"
         lines.append(f"{p['name']:<18} {p['leg']:>3} {_fmt(p['nominal']):>14} {_fmt(p['value']):>14} "
