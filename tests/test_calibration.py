@@ -476,8 +476,8 @@ def test_the_klipper_model_matches_its_description_and_our_robot_of_it():
             spos_cmd[j] = -t[leg]
         spos = [abs1[j] - (abs0[j] - spos_cmd[j]) for j in range(3)]
         ref = klipper_position(cfg, spos)
-        w = complex(p[0], -p[1]) * complex(math.cos(math.pi / 6), math.sin(math.pi / 6)) * 10
-        np.testing.assert_allclose(ref, [w.real, w.imag, 10 * (bed - p[2])], atol=1e-9)
+        # Klipper's frame (CONVENTIONS.md): x_K = y, y_K = -x, z up from the bed; in mm
+        np.testing.assert_allclose(ref, [10 * p[1], -10 * p[0], 10 * (bed - p[2])], atol=1e-9)
     # the descent's fast height model is the general one
     since = abs0[None, :] - np.array([[-t[list(kl.STEPPER_OF_LEG).index(j)] for j in range(3)]
                                       for t in theta])
@@ -524,8 +524,12 @@ def test_klippers_calibration_recovers_a_robot_that_its_parameters_describe():
     data = cal.probe_bed(true, NOMINAL, xy, bed)
     fit = kl.klipper_calibrate(NOMINAL, data, bed_z=bed)
     got = fit.config.params()
+    # the descent stops on the sum of its steps (1e-5), not on the parameters: along the
+    # direction heights on one plane barely see (the shoulder height against the three
+    # endstops together) it stops a few micrometres off, with the heights fitted closely
     for name in kl.BASIC:
-        assert got[name] == pytest.approx(params[name], abs=2e-3), name
+        assert got[name] == pytest.approx(params[name], abs=3e-3), name
+    assert math.sqrt(fit.error / len(xy)) < 1e-4   # mm
     assert fit.adjusted == kl.BASIC and kl.klipper_calibrate(
         NOMINAL, data, bed_z=bed, extended=True).adjusted == kl.EXTENDED
 
@@ -535,3 +539,66 @@ def test_klippers_calibration_needs_heights():
     xy_only = data._replace(measured=data.measured & [True, True, False])
     with pytest.raises(InputError, match="height"):
         kl.klipper_calibrate(NOMINAL, xy_only, bed_z=80.0)
+
+
+def test_a_calibration_leaves_its_inputs_as_they_were():
+    """The commanded angles of a file in a firmware's frame come as a column selection
+    (Fortran-ordered); nothing the calibration calls may write into them."""
+    true = built(13)
+    theta = cal.poses_in_box(NOMINAL, 30, BOX, seed=13)
+    data = cal.simulate(true, theta, noise=NOISE, seed=13)
+    fortran = data._replace(theta=np.asfortranarray(data.theta))
+    before = fortran.theta.copy()
+    a = cal.calibrate(NOMINAL, fortran, folds=3)
+    np.testing.assert_array_equal(fortran.theta, before)
+    b = cal.calibrate(NOMINAL, data, folds=3)
+    assert a.rms_after == pytest.approx(b.rms_after, rel=1e-9)
+    assert a.validation["rms"] == pytest.approx(b.validation["rms"], rel=1e-9)
+
+
+# ------------------------------------------------------------------ Ctrl-C
+def _interrupted_in(excinfo) -> list[str]:
+    return [entry.name for entry in excinfo.traceback]
+
+
+def test_ctrl_c_stops_the_fit_the_validation_and_the_exchange_at_their_safe_points():
+    """A signal recorded by the command line's handlers is raised at the next safe point:
+    the least squares' next trial robot, the validation's next fold, the exchange's next
+    design point (deltalib.interrupt)."""
+    import os
+    import signal
+
+    from deltalib import interrupt
+
+    true = built(14)
+    data = cal.simulate(true, cal.poses_in_box(NOMINAL, 30, BOX, seed=14), noise=NOISE, seed=14)
+    folds_done = []
+
+    def progress(stage, i, n):
+        folds_done.append(i)
+        os.kill(os.getpid(), signal.SIGINT)   # Ctrl-C once the first fold is done
+
+    with interrupt.handlers():
+        with pytest.raises(KeyboardInterrupt) as info:
+            cal.calibrate(NOMINAL, data, folds=3, progress=progress)
+    assert folds_done == [1]
+    assert _interrupted_in(info)[-2:] == ["cross_validate", "check"]   # the next fold
+    with interrupt.handlers():
+        os.kill(os.getpid(), signal.SIGINT)
+        with pytest.raises(KeyboardInterrupt) as info:
+            cal.calibrate(NOMINAL, data, folds=0)
+    assert _interrupted_in(info)[-2:] == ["evaluate", "check"]   # the fit's first trial
+    cands = pl.candidates(NOMINAL, BOX, n=300)
+    with interrupt.handlers():
+        os.kill(os.getpid(), signal.SIGINT)
+        with pytest.raises(KeyboardInterrupt) as info:
+            pl.plan(NOMINAL, 12, BOX, cands=cands)
+    assert _interrupted_in(info)[-2:] == ["_exchange_d", "check"]
+    B = pl._blocks(NOMINAL, cands.theta, np.arange(24), False)   # the O2-O4 exchange
+    with interrupt.handlers():
+        os.kill(os.getpid(), signal.SIGINT)
+        with pytest.raises(KeyboardInterrupt) as info:
+            pl._exchange_index(B, np.arange(12), "O3", 5)
+    assert _interrupted_in(info)[-2:] == ["_exchange_index", "check"]
+    # after it, a run completes: nothing is left recorded
+    assert cal.calibrate(NOMINAL, data, folds=0).identifiability.rank == 24

@@ -37,6 +37,11 @@ Refusals (:class:`CalibrationError`, one line): too few measured coordinates for
 identified parameters (also in a training fold), poses all alike, a pose the nominal
 robot cannot reach or that is singular, a fit that does not converge.  Errors are in the
 robot's unit; RMS and maxima are over all measured coordinates (scalars), not per pose.
+
+Ctrl-C (:mod:`deltalib.interrupt`): the safe points are each new trial robot the least
+squares evaluates (a model evaluation: numpy, no compiled code) and each fold of the
+validation; :func:`calibrate` runs inside :func:`deltalib.interrupt.deferred`, so that a
+notebook's Ctrl-C stops it there too.
 """
 
 from __future__ import annotations
@@ -47,7 +52,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy import optimize
 
-from .. import budget
+from .. import budget, interrupt
 from .. import robot as rb
 from ..errors import DeltaError, SingularityError
 from .identify import RANK_RTOL, Identifiability, identifiability, scaling_of
@@ -98,6 +103,7 @@ def _model(nominal: rb.Robot, data: Measurements, cols, scaling):
     def evaluate(x):
         key = x.tobytes()
         if cache.get("key") != key:
+            interrupt.check()  # a safe point: each new trial robot of the least squares
             q = q0.copy()
             q[cols] += x * s
             try:
@@ -177,7 +183,18 @@ def fit_parameters(nominal: rb.Robot, data: Measurements, identified, *, loss: s
     r = P[data.measured] - data.values[data.measured]
     q = nominal.vector()
     q[cols] += res.x * scaling.factors[cols]
-    return Fit(q, r, jac(res.x)[:len(r)] if prior_std is None else jac(res.x), nfev, int(res.status))
+    J = jac(res.x)
+    if prior_std is None:
+        J = J[:len(r)]
+    # the covariance needs a regular Jacobian at the solution (with a prior its rows keep it so)
+    sv = np.linalg.svd(J, compute_uv=False) if len(cols) else np.ones(1)
+    if not (np.all(np.isfinite(sv)) and sv[-1] > RANK_RTOL * sv[0]):
+        raise CalibrationError(f"{data.source}: the least-squares fit did not converge to a robot "
+                               "that explains the data: it ends where the measurements no longer "
+                               "identify its parameters (the identification Jacobian turns singular); "
+                               "check that the nominal robot is the one measured and that each row's "
+                               "position belongs to its angles")
+    return Fit(q, r, J, nfev, int(res.status))
 
 
 def _solve(fun, jac, x0, loss, f_scale, max_nfev, data):
@@ -228,7 +245,7 @@ def predict_errors(robot: rb.Robot, data: Measurements) -> np.ndarray:
     if not ok.all():
         k = int(np.argmax(~ok))
         raise CalibrationError(f"{data.where(data.rows[k])}: the robot cannot reach the commanded "
-                               f"angles {', '.join(f'{math.degrees(t):.6g}' for t in data.theta[k])} "
+                               f"angles {data.angles_text(k)} "
                                "degrees (its legs cannot close)")
     return P[data.measured] - data.values[data.measured]
 
@@ -250,6 +267,7 @@ def cross_validate(nominal: rb.Robot, data: Measurements, identified, folds: int
     parts = np.array_split(np.random.default_rng(seed).permutation(n), folds)
     held, fold_rms, fold_max, fold_poses = [], [], [], []
     for k, part in enumerate(parts):
+        interrupt.check()  # a safe point: between two folds
         train = np.setdiff1d(np.arange(n), part)
         sub = data.subset(train)
         if sub.n_values <= p:
@@ -368,7 +386,7 @@ def _check_spread(nominal: rb.Robot, data: Measurements, L: float) -> None:
     if not ok.all():
         k = int(np.argmax(~ok))
         raise CalibrationError(f"{data.where(data.rows[k])}: the nominal robot cannot reach the "
-                               f"commanded angles {', '.join(f'{math.degrees(t):.6g}' for t in data.theta[k])} "
+                               f"commanded angles {data.angles_text(k)} "
                                "degrees (its legs cannot close)")
     span = float(np.max(P.max(axis=0) - P.min(axis=0)))
     if span < ALIKE_FRACTION * L:
@@ -395,6 +413,7 @@ def tolerance_prior(tol_length: float, tol_angle_rad: float, tol_theta0_rad: flo
     return half / math.sqrt(3.0)
 
 
+@interrupt.deferring
 def calibrate(nominal: rb.Robot, data: Measurements, *, loss: str = "linear",
               folds: int = DEFAULT_FOLDS, seed=0, rtol: float = RANK_RTOL,
               f_scale: float | None = None, prior_std=None, noise: float | None = None,
