@@ -153,8 +153,8 @@ def test_maps_and_intervals_are_sized(monkeypatch):
         certify_accuracy(G, (40, 40, 30), eps_rad=1e-3, max_boxes=10**9)
     # the tolerance's bound over a box: refused before it starts (no worst case, no sub-box)
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr("deltalib.tolerance.worst_case", _never("the worst case"))
-        mp.setattr("deltalib.tolerance._sub_box_bound", _never("the branch and bound"))
+        mp.setattr("deltalib.tolerance.bound.worst_case", _never("the worst case"))
+        mp.setattr("deltalib.tolerance.bound._sub_box_bound", _never("the branch and bound"))
         with pytest.raises(budget.MemoryLimitError, match="the certified bound's branch and bound over "
                                                           "1,000,000,000,000 boxes"):
             certified(G, tolerance_vector(0.01), box=(10, 10, 10), max_boxes=10**12)
