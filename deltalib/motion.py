@@ -41,6 +41,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
+from . import interrupt
 from . import kinematics as _kinematics
 from .dynamics import RPM, Dynamics, Motor
 from .errors import DeltaError, InputError
@@ -399,11 +400,13 @@ class CycleProfile:
             moving = D > 0.0
             lo = hi * 1e-3
             for _ in range(60):  # lower bounds where the limit is exceeded
+                interrupt.check()  # each step is numpy over every placement and sample
                 ok = self._torque_ok(np.where(moving, lo, 1.0), limit) & moving
                 if not ok.any():
                     break
                 lo = np.where(ok, lo * 1e-3, lo)
             for _ in range(200):
+                interrupt.check()
                 mid = np.sqrt(lo * hi)
                 ok = self._torque_ok(np.where(moving, mid, 1.0), limit)
                 hi = np.where(moving & ok, mid, hi)

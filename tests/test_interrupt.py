@@ -378,3 +378,92 @@ def _caught(pid: int, sig) -> bool:
         if line.startswith("SigCgt:"):
             return bool(int(line.split()[1], 16) >> (int(sig) - 1) & 1)
     return False
+
+
+# --- the safe points of the long library loops -------------------------------------------
+def _safe_points(monkeypatch, module_file, stop_at=None):
+    """Count the calls of interrupt.check() made from ``module_file`` (a path's tail); with
+    ``stop_at``, the call of that number raises KeyboardInterrupt there, as a signal
+    recorded before it would."""
+    calls = []
+    real = interrupt.check
+
+    def check():
+        if sys._getframe(1).f_code.co_filename.endswith(module_file):
+            calls.append(1)
+            if stop_at is not None and len(calls) == stop_at:
+                raise KeyboardInterrupt
+        real()
+
+    monkeypatch.setattr(interrupt, "check", check)
+    return calls
+
+
+def _reaches_safe_points(monkeypatch, module_file, run, at_least):
+    """``run()`` calls check() from ``module_file`` at least ``at_least`` times, and an
+    interrupt at its middle safe point propagates out of it (nothing swallows it)."""
+    calls = _safe_points(monkeypatch, module_file)
+    run()
+    n = len(calls)
+    assert n >= at_least, (module_file, n, at_least)
+    _safe_points(monkeypatch, module_file, stop_at=max(1, n // 2))
+    with pytest.raises(KeyboardInterrupt):
+        run()
+    return n
+
+
+def test_the_calibration_loops_reach_safe_points(monkeypatch):
+    """calibrate: every new evaluation of the least-squares fit and every validation fold;
+    calibrate --plan: every step of the exchange (numpy over all candidates)."""
+    import math
+
+    from deltalib import calibration as cal
+    from deltalib import robot as rb
+    from deltalib.calibration import plan as pl
+    from deltalib.geometry import Geometry
+
+    nominal = rb.Robot.nominal(Geometry(a=39.9863, b=79.9235, R=10.0166, r=9.9834), unit="cm")
+    built = cal.built_robot(nominal, 0.01, math.radians(0.01), math.radians(0.05), seed=1)
+    data = cal.simulate(built, cal.poses_in_box(nominal, 40, (40, 40, 30), seed=2), noise=0.001, seed=3)
+    ident = cal.identifiability(nominal, data).identified
+    fit = cal.fit_parameters(nominal, data, ident)
+    # one safe point per new parameter vector: at least one per evaluation but the last
+    _reaches_safe_points(monkeypatch, "calibration/fit.py",
+                         lambda: cal.fit_parameters(nominal, data, ident), fit.nfev - 1)
+    _reaches_safe_points(monkeypatch, "calibration/fit.py",
+                         lambda: cal.cross_validate(nominal, data, ident, 3), 3)
+    n = 12
+    _reaches_safe_points(monkeypatch, "calibration/plan.py",
+                         lambda: pl.plan(nominal, n, (40, 40, 30), n_candidates=300), n)
+
+
+def test_the_shortest_cycle_bisection_reaches_safe_points(monkeypatch):
+    """cycle --box: each bisection step is numpy over every placement and sample."""
+    from deltalib.dynamics import Dynamics, Masses, Motor
+    from deltalib.geometry import Geometry
+    from deltalib.motion import Cycle, CycleProfile, placements
+
+    g = Geometry(a=39.9863, b=79.9235, R=10.0166, r=9.9834)
+    motor = Motor(max_torque_Nm=3.0, inertia_kgm2=1.2e-4, gear=10)
+    d = Dynamics(g, Masses(platform_kg=0.5, payload_kg=0.5, arm_kg=0.6, rod_kg=0.05), motor, unit="cm")
+    centres = placements([40, 40, 30], g.home, 0.01, scale=1.0, grid=(3, 2, 2))
+    prof = CycleProfile(d, [Cycle(c, 0.01) for c in centres], samples=60)
+    # from hi / 1000 to a relative width of 1e-12 on a log scale: log2(ln(1e3) / 1e-12) > 40 steps
+    _reaches_safe_points(monkeypatch, "deltalib/motion.py", lambda: prof.min_cycle_times(motor), 40)
+
+
+@pytest.mark.parametrize("method", ["vertex", "optimize"])
+def test_the_worst_case_search_reaches_safe_points(monkeypatch, method):
+    """tolerance --box: the vertex search (each flip), the local ascent (each step) and
+    the continuous local maximisation (each evaluation), on the numpy path (the numba one
+    has the compiled calls' safe points too)."""
+    from deltalib.geometry import Geometry
+    from deltalib.tolerance import tolerance_vector, worst_case
+
+    g = Geometry(a=39.9863, b=79.9235, R=10.0166, r=9.9834)
+    pts = g.home + np.array([[0.0, 0.0, 0.0], [10.0, -5.0, 8.0], [-12.0, 9.0, -6.0]])
+    tol = tolerance_vector(0.01, np.radians(0.02), np.radians(0.01))
+    # 4 objectives x 2 starts of the flip ascent, each at least one step
+    _reaches_safe_points(monkeypatch, "tolerance/estimators.py",
+                         lambda: worst_case(g, pts, tol, method=method, backend="numpy"),
+                         8 + (3 * 4 if method == "optimize" else 0))

@@ -47,7 +47,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy import optimize
 
-from .. import budget
+from .. import budget, interrupt
 from .. import robot as rb
 from ..errors import DeltaError, SingularityError
 from .identify import RANK_RTOL, Identifiability, identifiability, scaling_of
@@ -98,6 +98,7 @@ def _model(nominal: rb.Robot, data: Measurements, cols, scaling):
     def evaluate(x):
         key = x.tobytes()
         if cache.get("key") != key:
+            interrupt.check()  # a safe point at each new evaluation of the fit
             q = q0.copy()
             q[cols] += x * s
             try:
@@ -250,6 +251,7 @@ def cross_validate(nominal: rb.Robot, data: Measurements, identified, folds: int
     parts = np.array_split(np.random.default_rng(seed).permutation(n), folds)
     held, fold_rms, fold_max, fold_poses = [], [], [], []
     for k, part in enumerate(parts):
+        interrupt.check()
         train = np.setdiff1d(np.arange(n), part)
         sub = data.subset(train)
         if sub.n_values <= p:

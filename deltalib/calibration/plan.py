@@ -29,7 +29,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import budget
+from .. import budget, interrupt
 from .. import robot as rb
 from ..errors import InputError
 from ..geometry import as_points
@@ -171,6 +171,7 @@ def _exchange_d(B, design, max_sweeps):
     for sweeps in range(1, max_sweeps + 1):
         swapped = False
         for pos in range(len(design)):
+            interrupt.check()  # a safe point at each exchange step (numpy over C candidates)
             if stale:
                 Minv = np.linalg.inv(M + ridge * np.eye(p))
                 BM = (Bf @ Minv).reshape(C, d, p)              # (C, d, p)
@@ -211,6 +212,7 @@ def _exchange_index(B, design, name, max_sweeps):
     for sweeps in range(1, max_sweeps + 1):
         swapped = False
         for pos in range(n):
+            interrupt.check()
             k = design[pos]
             base = M - B[k].T @ B[k]
             try:
@@ -286,6 +288,7 @@ def random_index(robot: rb.Robot, cands: Candidates, n: int, plan_: Plan, *, see
     rng = np.random.default_rng(seed)
     out = []
     for _ in range(repeats):
+        interrupt.check()
         pick = rng.choice(len(cands.points), size=n, replace=False)
         out.append(observability(B[pick].reshape(-1, len(ident_cols)), n)[plan_.index])
     return np.array(out)

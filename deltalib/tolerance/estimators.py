@@ -24,6 +24,7 @@ import numpy as np
 from scipy import optimize
 
 from .. import backend as _backend
+from .. import interrupt
 from ..errors import DeltaError
 from ..geometry import as_points
 from .model import (KIND, LEG, LEG_SIGNS, N_PARAMETERS, Reference, _error_raw, active_parts,
@@ -365,6 +366,7 @@ def worst_case(model, points, tol, *, method: str = "vertex", refine: bool = Tru
     if method == "enumerate":
         verts = np.array(list(product((1.0, -1.0), repeat=m))) * prob.ta
         for sl in _chunks(n, 2**m):
+            interrupt.check()
             vals = prob.values(sl, verts)  # (n', V, 4)
             i = vals.argmax(axis=1)
             best[sl] = np.take_along_axis(vals, i[:, None, :], axis=1)[:, 0]
@@ -376,6 +378,7 @@ def worst_case(model, points, tol, *, method: str = "vertex", refine: bool = Tru
             _interior_ascent(prob, best, arg, inside)
         if method == "optimize":
             for n_ in range(n):
+                interrupt.check()
                 for o in range(4):
                     val, u = _local_max(prob, n_, arg[n_, o], o)
                     if val > best[n_, o]:
@@ -399,6 +402,7 @@ def _candidates(prob: Problem, sl):
 
 
 def _vertex_search(prob: Problem, sl, refine):
+    interrupt.check()
     cand = _candidates(prob, sl)                                        # (n', 8, m)
     vals = prob.values(sl, cand)                                        # (n', 8, 4)
     i = vals.argmax(axis=1)                                             # (n', 4)
@@ -420,6 +424,7 @@ def _vertex_search(prob: Problem, sl, refine):
             val = vals[rows, order[:, start, o], o].copy()
             todo = rows.copy()
             for _ in range(m):
+                interrupt.check()  # each flip evaluates m built robots per point (numpy)
                 trial = cur[todo, None, :] * flip                      # (n'', m, m)
                 v = prob.values(idx[todo], trial)[..., o]               # (n'', m)
                 j = v.argmax(axis=1)
@@ -451,6 +456,7 @@ def _interior_ascent(prob: Problem, best, arg, interior, steps: int = ASCENT_STE
     U = arg.reshape(-1, m) / ta
     f = best.reshape(-1)
     for sl in _chunks(len(pts), m + 8, budget=1_000_000):
+        interrupt.check()
         fv, G, ok = prob.gradient(pts[sl], U[sl] * ta, objs[sl])
         g = G * ta
         room = np.where(ok[:, None], _room(U[sl], g), 0.0)
@@ -463,6 +469,7 @@ def _interior_ascent(prob: Problem, best, arg, interior, steps: int = ASCENT_STE
         live = np.ones(len(sel), dtype=bool)
         shrink = np.ones(len(sel))                   # halved at each rejected step
         for _ in range(steps):
+            interrupt.check()
             room = _room(u, gu)
             can = room > KKT_RTOL * np.maximum(fu, 1e-300)[:, None]
             live &= can.any(axis=1)
@@ -502,6 +509,7 @@ def _local_max(prob: Problem, i, start, o):
     obj = np.array([o])
 
     def fun(u):
+        interrupt.check()  # called by L-BFGS-B's Python loop, between its steps
         f, G, ok = numpy_prob.gradient(idx, (u * ta)[None], obj)
         if not ok[0]:
             return 0.0, np.zeros_like(u)
