@@ -262,8 +262,8 @@ def raise_first(status, points, *, geometry=None, measure=None, where=None, shap
             f"point {point.tolist()}{at} is outside the workspace of {geometry}: "
             f"leg {leg} cannot reach it (h_{leg} = {shown_value} > 0)", **attrs)
     if code in (SINGULAR_I, SINGULAR_II):
-        what = ("type I (a leg stretched or folded)" if code == SINGULAR_I
-                else "type II (distal links parallel to one plane)")
+        what = ("type I (a leg stretched or folded, or a distal link along its motor axis)"
+                if code == SINGULAR_I else "type II (distal links parallel to one plane)")
         raise SingularityError(
             f"point {point.tolist()}{at} is at a {what} singularity of {geometry} "
             f"(measure {value:.3g} <= {SINGULAR_TOL:g})", **attrs)

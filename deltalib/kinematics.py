@@ -283,8 +283,8 @@ def singularity_measures(geometry: Geometry, points):
     """Normalised distances from type I and type II singularities, each in [0, 1].
 
     ``type1`` = min_i |J_theta,ii| / a = min_i |sin(theta_2i - theta_1i) sin(theta_3i)|: zero
-    when a leg is stretched or folded (A_iB_i parallel to B_iC_i seen along the axis), the
-    workspace boundary, where J_theta is singular (serial singularity: the platform loses
+    when a leg is stretched or folded (A_iB_i parallel to B_iC_i seen along the axis) or a
+    distal link is parallel to its motor axis (sin theta_3i = 0), the workspace boundary, where J_theta is singular (serial singularity: the platform loses
     the freedom along that distal link, and the stiffness along it grows without bound).
     ``type2`` = |det Jp|: zero when the three distal links lie parallel to one plane and
     the platform gains a freedom (parallel singularity: K becomes singular, kappa_s and

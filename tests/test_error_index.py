@@ -116,7 +116,7 @@ def test_unreachable_nonfinite_and_singular_points_are_named_where_they_are(good
         sing = boundary_point(CASE)
         exc = _caught(call, _with(good, sing, shape), b)
         _check(exc, SingularityError, "singular type I", sing, shape, flat_message=flat)
-        assert "type I (a leg stretched or folded) singularity" in str(exc)
+        assert "type I (a leg stretched or folded, or a distal link along its motor axis) singularity" in str(exc)
         assert exc.measure <= SINGULAR_TOL and exc.leg is None
 
 

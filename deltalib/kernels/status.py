@@ -13,7 +13,8 @@ OK = 0
 UNREACHABLE_1 = 1
 UNREACHABLE_2 = 2
 UNREACHABLE_3 = 3
-#: A type I singularity (a leg stretched or folded: min_i |J_theta,ii| / a <= tolerance).
+#: A type I singularity (a leg stretched or folded, or a distal link along its motor axis:
+#: min_i |J_theta,ii| / a <= tolerance).
 SINGULAR_I = 4
 #: A type II singularity (distal links parallel to one plane: |det Jp| <= tolerance).
 SINGULAR_II = 5

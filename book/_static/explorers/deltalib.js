@@ -221,7 +221,7 @@
     var det = factors(g, P[0], P[1], P[2], th, n, dth), m = [0, 0];
     var kind = singular(g, det, dth, m);
     if (kind) {
-      var what = kind === 1 ? "type I (a leg stretched or folded)" : "type II (distal links parallel to one plane)";
+      var what = kind === 1 ? "type I (a leg stretched or folded, or a distal link along its motor axis)" : "type II (distal links parallel to one plane)";
       fail("SingularityError", "point " + list(P) + " is at a " + what + " singularity of " + g.name +
            " (measure " + Number(m[kind - 1]).toPrecision(3) + " <= " + SINGULAR_TOL + ")");
     }
