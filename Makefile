@@ -157,8 +157,9 @@ bench: $(VENV_STAMP)
 	else echo "benchmarks/explorers.py skipped: it measures the built book (make book first)"; fi
 
 ## Interruption under stress (not part of `make test`, which runs the same test with 24
-## runs): STRESS_RUNS random SIGINT / SIGTERM to design, level2, tolerance --box and atlas,
-## two CPU-hungry processes beside them; every run must end 130 / 143 with the one line.
+## runs): STRESS_RUNS random SIGINT / SIGTERM to design, level2, tolerance --box (also with
+## the 33-parameter options), atlas, calibrate, calibrate --plan and cycle --box, two
+## CPU-hungry processes beside them; every run must end 130 / 143 with the one line.
 STRESS_RUNS ?= 300
 stress: $(VENV_STAMP)
 	DELTALIB_STRESS_RUNS=$(STRESS_RUNS) DELTALIB_STRESS_HOGS=2 \

@@ -1,5 +1,6 @@
 """Interruption under stress: SIGINT or SIGTERM at random moments, beside a CPU-hungry
-process, to each long command (design, level2, tolerance --box, atlas).
+process, to each long command (design, level2, tolerance --box with and without the
+33-parameter options, atlas, calibrate and calibrate --plan, cycle --box).
 
 Each run starts the command, waits until its entry point has installed the signal
 handlers (SIGTERM caught in ``/proc/PID/status``: the first lines of deltalib.entry, before
@@ -51,6 +52,20 @@ WORKLOADS = {
                              "--max-boxes", "100000", "--json"], 1.5),
     "atlas": (lambda d: ["atlas", "--config", str(d / "atlas.toml"), "--out", str(d / "atlas_out"),
                          "--workers", "1", "--json"], 3.0),
+    # the heights and tilts, after homing, the allocation and its worst-case checks
+    "tolerance33": (lambda d: ["tolerance", *G, "--box", "40,40,30", "--tol-length", "0.01",
+                               "--tol-height", "0.01", "--tol-tilt-deg", "0.01", "--after-homing",
+                               "--accuracy", "0.175,0.175,0.2", "--allocate", "--max-boxes", "100000",
+                               "--json"], 1.5),
+    # the fit of 3000 measured poses and its 10-fold validation
+    "calibrate": (lambda d: ["calibrate", *G, "--measurements", str(d / "poses.csv"), "--folds", "10",
+                             "--out", str(d / "built.toml"), "--json"], 1.5),
+    "plan": (lambda d: ["calibrate", *G, "--plan", "60", "--box", "40,40,30", "--candidates", "20000",
+                        "--index", "O2", "--out", str(d / "plan.csv"), "--json"], 1.5),
+    # the shortest cycle time by bisection over 4800 placements
+    "cycle": (lambda d: ["cycle", *G, "--unit", "cm", "--motor", "max_torque_Nm=3,max_speed_rpm=3000,gear=10",
+                         "--masses", "platform_kg=0.5,payload_kg=0.2,arm_kg=0.3,rod_kg=0.03",
+                         "--box", "40,40,30", "--grid", "20,20,12", "--json"], 1.5),
 }
 MINIMAL = ["level2", *G, "--box", "40,40,30", "--accuracy", "0.175,0.175,0.2", "--grid", "2,2,2"]
 
@@ -74,6 +89,20 @@ def hogs():
     for p in procs:
         p.kill()
         p.wait()
+
+
+def write_poses(path):
+    """3000 poses of a robot built off the case study's, measured with 0.001 cm of noise."""
+    import math
+
+    from deltalib import calibration as cal
+    from deltalib import robot as rb
+    from deltalib.geometry import Geometry
+
+    nominal = rb.Robot.nominal(Geometry(*(float(v) for v in G[1::2])), unit="cm")
+    built = cal.built_robot(nominal, 0.01, math.radians(0.01), math.radians(0.05), seed=1)
+    theta = cal.poses_in_box(nominal, 3000, (40, 40, 30), seed=2)
+    cal.write_measurements(path, theta, cal.simulate(built, theta, noise=0.001, seed=3).values)
 
 
 def one_run(name, folder, rng, minimal_s):
@@ -116,6 +145,7 @@ def verdict(run) -> str:
 def test_random_signals_always_end_as_interrupted(tmp_path, hogs):
     (tmp_path / "design.toml").write_text(DESIGN)
     (tmp_path / "atlas.toml").write_text(ATLAS)
+    write_poses(tmp_path / "poses.csv")
     t0 = time.monotonic()
     assert run_cli(*MINIMAL, timeout=300).returncode == 0
     minimal_s = time.monotonic() - t0
@@ -134,7 +164,7 @@ def test_random_signals_always_end_as_interrupted(tmp_path, hogs):
         mine = [r for r in runs if r["command"] == name]
         counts = {v: sum(r["verdict"] == v for r in mine) for v in ("interrupted", "finished")}
         stops = sorted(r["stop"] for r in mine if r["verdict"] == "interrupted")
-        print(f"  {name:<10} {len(mine):>4} runs: {counts['interrupted']:>4} interrupted, "
+        print(f"  {name:<11} {len(mine):>4} runs: {counts['interrupted']:>4} interrupted, "
               f"{counts['finished']} finished first, {len(mine) - sum(counts.values())} failed; "
               f"stop after the signal: median {stops[len(stops) // 2] if stops else 0:.2f} s, "
               f"longest {stops[-1] if stops else 0:.2f} s")
