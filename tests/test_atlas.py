@@ -233,36 +233,56 @@ def test_killed_worker_still_yields_the_complete_atlas(tmp_path, slow_reference)
     assert all(_same(rec, slow_reference[n]) for rec, n in zip(res.cells, names))
 
 
-@pytest.mark.parametrize("atlas_section, message", [
+BAD_SECTIONS = [
     ("boxes = []", "config key atlas.boxes = [] is empty"),
     ("seeds = [1, 2.5]", "config key atlas.seeds[1] = 2.5 must be a non-negative integer"),
     ("targets = [0.1, 0.1, 0.2]", "config key atlas.targets[0] = 0.1 must be a list of three numbers"),
     ("boxes = 'big'", "config key atlas.boxes = 'big' must be a list"),
     ("sizes = [[1, 2, 3]]", "unknown config key atlas.sizes"),
-])
-def test_bad_atlas_section_is_one_line_and_status_2(tmp_path, atlas_section, message):
-    cfg = write(tmp_path, f"[ga]\npopulation = 8\n[atlas]\n{atlas_section}\n")
-    p = run("atlas", "--config", str(cfg), "--out", str(tmp_path / "out"))
+]
+
+
+@pytest.fixture(scope="module")
+def refusals(tmp_path_factory):
+    """The refused command lines below, run by one interpreter (its imports paid once):
+    name -> (CompletedProcess, folder)."""
+    tmp = tmp_path_factory.mktemp("refusals")
+    cases, folders = {}, {}
+    for k, (section, _) in enumerate(BAD_SECTIONS):
+        d = tmp / f"section{k}"
+        d.mkdir()
+        cfg = write(d, f"[ga]\npopulation = 8\n[atlas]\n{section}\n")
+        cases[section], folders[section] = ["atlas", "--config", str(cfg), "--out", str(d / "out")], d
+    cfg = write(tmp, TINY)
+    cases["design"] = ["design", "--config", str(cfg)]
+    cases["workers 0"] = ["atlas", "--config", str(cfg), "--out", str(tmp), "--workers", "0"]
+    cases["workers and scheduler"] = ["atlas", "--config", str(cfg), "--out", str(tmp), "--workers", "2",
+                                      "--scheduler", "tcp://127.0.0.1:1"]
+    cases["missing config"] = ["atlas", "--config", str(tmp / "missing.toml"), "--out", str(tmp)]
+    done = run_cli_batch(cases)
+    return {name: (done[name], folders.get(name, tmp)) for name in cases}
+
+
+@pytest.mark.parametrize("atlas_section, message", BAD_SECTIONS)
+def test_bad_atlas_section_is_one_line_and_status_2(refusals, atlas_section, message):
+    p, folder = refusals[atlas_section]
     assert p.returncode == 2 and p.stdout == ""
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], p.stderr
-    assert not (tmp_path / "out").exists()
+    assert not (folder / "out").exists()
 
 
-def test_design_still_rejects_an_atlas_section(tmp_path):
-    cfg = write(tmp_path, TINY)
-    p = run("design", "--config", str(cfg))
+def test_design_still_rejects_an_atlas_section(refusals):
+    p, _ = refusals["design"]
     assert p.returncode == 2 and "unknown config section [atlas]" in p.stderr
 
 
-def test_bad_options(tmp_path):
-    cfg = write(tmp_path, TINY)
-    p = run("atlas", "--config", str(cfg), "--out", str(tmp_path), "--workers", "0")
+def test_bad_options(refusals):
+    p, _ = refusals["workers 0"]
     assert p.returncode == 2 and "--workers must be a positive integer, got 0" in p.stderr
-    p = run("atlas", "--config", str(cfg), "--out", str(tmp_path), "--workers", "2",
-            "--scheduler", "tcp://127.0.0.1:1")
+    p, _ = refusals["workers and scheduler"]
     assert p.returncode == 2 and "--workers is for the local cluster" in p.stderr
-    p = run("atlas", "--config", str(tmp_path / "missing.toml"), "--out", str(tmp_path))
+    p, _ = refusals["missing config"]
     assert p.returncode == 2 and "does not exist" in p.stderr
 
 
