@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from helpers import run_cli_batch
+
 from deltalib import Geometry, fk, ik
 from deltalib.workspace import box_check
 
@@ -82,7 +84,7 @@ def test_text_output():
     assert np.allclose(values, 0, atol=1e-6)
 
 
-@pytest.mark.parametrize("args, words", [
+BAD_INPUT = [
     (["ik", *GEO, "--point", "0,0,200"], "outside the workspace"),
     (["ik", *GEO, "--point", "0,0"], "three comma-separated numbers"),
     (["ik", *GEO, "--point", "0,nan,60"], "finite"),
@@ -94,10 +96,24 @@ def test_text_output():
     (["workspace", *GEO, "--box", "40,-40,30"], "positive"),
     (["workspace", *GEO, "--box", "40,40,30", "--center", "0,0"], "three comma-separated"),
     (["nosuchcommand"], "invalid choice"),
-])
-def test_bad_input_exit_2_one_line_on_stderr_nothing_on_stdout(args, words):
+]
+
+
+@pytest.fixture(scope="module")
+def bad_input():
+    """Each refused command line of BAD_INPUT, with and without --json, run by one
+    interpreter (run_cli_batch: its imports paid once; test_installed_console_script and
+    tests/test_hostile_cli.py run refusals as processes of their own)."""
+    cases = {f"{k} {extra}": [*args, *extra] for k, (args, _) in enumerate(BAD_INPUT)
+             for extra in ([], ["--json"])}
+    return run_cli_batch(cases)
+
+
+@pytest.mark.parametrize("k", range(len(BAD_INPUT)), ids=[w for _, w in BAD_INPUT])
+def test_bad_input_exit_2_one_line_on_stderr_nothing_on_stdout(bad_input, k):
+    words = BAD_INPUT[k][1]
     for extra in ([], ["--json"]):
-        res = run(*args, *extra)
+        res = bad_input[f"{k} {extra}"]
         assert res.returncode == 2, (res.stdout, res.stderr)
         assert res.stdout == ""
         lines = res.stderr.splitlines()
