@@ -8,11 +8,10 @@ from __future__ import annotations
 
 import json
 import math
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
-from helpers import run_cli
+from helpers import run_cli, run_cli_batch
 
 from deltalib import Geometry
 from deltalib import calibration as cal
@@ -186,15 +185,17 @@ FILE_CASES = [
 
 @pytest.fixture(scope="module")
 def file_runs(files):
+    """Each bad file's calibration, all run by one interpreter (run_cli_batch: its
+    imports paid once)."""
     def one(name):
         path = files.get(name, files["dir"] / name)
         out = files["dir"] / f"out_{name}.toml"
         robot = files["short"] if name == "unreachable.csv" else files["nominal"]
-        return _run("calibrate", "--robot", robot, "--measurements", path, "--out", out), out
+        return [str(a) for a in ("calibrate", "--robot", robot, "--measurements", path, "--out", out)], out
 
-    with ThreadPoolExecutor(max_workers=3) as pool:
-        futures = {c.values[1]: pool.submit(one, c.values[1]) for c in FILE_CASES}
-        return {k: fut.result() for k, fut in futures.items()}
+    cases = {c.values[1]: one(c.values[1]) for c in FILE_CASES}
+    done = run_cli_batch({k: argv for k, (argv, _) in cases.items()})
+    return {k: (done[k], out) for k, (_, out) in cases.items()}
 
 
 def _one_line(p, words):
@@ -280,10 +281,8 @@ def _fill(args, files):
 
 @pytest.fixture(scope="module")
 def cli_runs(files):
-    with ThreadPoolExecutor(max_workers=3) as pool:
-        futures = {c.values[0]: pool.submit(_run, "calibrate", *_fill(c.values[1], files))
-                   for c in CLI_CASES}
-        return {k: fut.result() for k, fut in futures.items()}
+    """Each hostile command line, all run by one interpreter (run_cli_batch)."""
+    return run_cli_batch({c.values[0]: ["calibrate", *_fill(c.values[1], files)] for c in CLI_CASES})
 
 
 @pytest.mark.parametrize("name,args,words", CLI_CASES)
