@@ -9,7 +9,7 @@ import json
 
 import numpy as np
 import pytest
-from helpers import run_cli
+from helpers import run_cli_batch
 
 from deltalib import Geometry, cli
 from deltalib.links import Links, compare_stiffness, tube
@@ -53,7 +53,7 @@ def test_a_robot_file_in_mm_gives_the_same_n_per_mm(tmp_path):
     assert mm["stiffness_with_links_N_per_mm"] == pytest.approx(cm["stiffness_with_links_N_per_mm"], rel=1e-9)
 
 
-@pytest.mark.parametrize("args, words", [
+BAD_LINKS = [
     (["--link", ARM, "--unit", "cm"], "--link needs the actuators' stiffness --k"),
     (["--link", ARM, "--k", "2e4"], "--link needs the length unit"),
     (["--link", "tube:0.04,0.05,68.9e9,26e9", "--k", "2e4", "--unit", "cm"], "ID = 0.05 must be smaller than OD = 0.04"),
@@ -62,9 +62,20 @@ def test_a_robot_file_in_mm_gives_the_same_n_per_mm(tmp_path):
     (["--rods", RODS], "--rods goes with --link"),
     (["--link", ARM, "--k", "-5", "--unit", "cm"], "must be positive"),
     (["--link", ARM, "--k", "2e4", "--unit", "cm", "--rod-spacing", "0"], "--rod-spacing must be positive"),
-])
-def test_bad_link_input_is_one_line_and_status_2(args, words):
-    p = run_cli("stiffness", *G, "--point", "0,0,70", *args)
+]
+
+
+@pytest.fixture(scope="module")
+def bad_links():
+    """The refused command lines of BAD_LINKS, run by one interpreter (run_cli_batch)."""
+    return run_cli_batch({str(k): ["stiffness", *G, "--point", "0,0,70", *args]
+                          for k, (args, _) in enumerate(BAD_LINKS)})
+
+
+@pytest.mark.parametrize("k", range(len(BAD_LINKS)), ids=[w for _, w in BAD_LINKS])
+def test_bad_link_input_is_one_line_and_status_2(bad_links, k):
+    words = BAD_LINKS[k][1]
+    p = bad_links[str(k)]
     assert p.returncode == 2 and p.stdout == "" and "Traceback" not in p.stderr
     lines = p.stderr.splitlines()
     assert len(lines) == 1 and words in lines[0], p.stderr
