@@ -4,7 +4,7 @@ import json
 import math
 
 import pytest
-from helpers import run_cli
+from helpers import run_cli, run_cli_batch
 
 from deltalib.design import level2
 from deltalib.geometry import Geometry
@@ -56,15 +56,41 @@ def test_level2_met_everywhere_gives_null_root():
     assert out["roots_deg"][2] is None and out["eps_d_deg"] == min(out["roots_deg"][:2])
 
 
-@pytest.mark.parametrize("extra, message", [
+LEVEL2_BAD = [
     (["--accuracy", "0.00001,0.175,0.2"], "the x target 1e-05 is not met"),
     (["--accuracy", "0.175,0.175"], "--accuracy"),
     (["--accuracy", "0.175,-1,0.2"], "positive"),
     (["--accuracy", "0.175,0.175,0.2", "--grid", "80,80,1"], "--grid"),
     (["--accuracy", "0.175,0.175,0.2", "--eps-deg", "0.5,0.001"], "eps interval"),
-])
-def test_level2_bad_input(extra, message):
-    p = run("level2", *GEOM, "--box", "40,40,30", "--grid", "4,4,3", *extra)
+]
+DESIGN_BAD = [
+    ("[ga]\npopulaton = 8\n", "unknown config key ga.populaton"),
+    ("[ga]\ngenerations = 'many'\n", "ga.generations = 'many' must be an integer"),
+    ("[bounds]\nb = [95, 55]\n", "bounds.b = [95, 55]"),
+    ("[ga\n", "not valid TOML"),
+]
+
+
+@pytest.fixture(scope="module")
+def refusals(tmp_path_factory):
+    """The refused command lines below, run by one interpreter (run_cli_batch: its
+    imports paid once)."""
+    tmp = tmp_path_factory.mktemp("refusals")
+    cases = {f"level2 {k}": ["level2", *GEOM, "--box", "40,40,30", "--grid", "4,4,3", *extra]
+             for k, (extra, _) in enumerate(LEVEL2_BAD)}
+    for k, (text, _) in enumerate(DESIGN_BAD):
+        cfg = tmp / f"bad{k}.toml"
+        cfg.write_text(text)
+        cases[f"design {k}"] = ["design", "--config", str(cfg), "--json"]
+    cases["missing config"] = ["design", "--config", str(tmp / "none.toml")]
+    cases["bad seed"] = ["design", "--seed", "x"]
+    return run_cli_batch(cases)
+
+
+@pytest.mark.parametrize("k", range(len(LEVEL2_BAD)), ids=[m for _, m in LEVEL2_BAD])
+def test_level2_bad_input(refusals, k):
+    message = LEVEL2_BAD[k][1]
+    p = refusals[f"level2 {k}"]
     assert p.returncode == 2 and p.stdout == ""
     assert len(p.stderr.strip().splitlines()) == 1 and message in p.stderr
 
@@ -87,24 +113,18 @@ def test_design_json_keys_and_progress(tmp_path):
     assert json.loads(q.stdout)["pareto"] == out["pareto"]
 
 
-@pytest.mark.parametrize("text, message", [
-    ("[ga]\npopulaton = 8\n", "unknown config key ga.populaton"),
-    ("[ga]\ngenerations = 'many'\n", "ga.generations = 'many' must be an integer"),
-    ("[bounds]\nb = [95, 55]\n", "bounds.b = [95, 55]"),
-    ("[ga\n", "not valid TOML"),
-])
-def test_design_bad_config(tmp_path, text, message):
-    cfg = tmp_path / "bad.toml"
-    cfg.write_text(text)
-    p = run("design", "--config", str(cfg), "--json")
+@pytest.mark.parametrize("k", range(len(DESIGN_BAD)), ids=[m for _, m in DESIGN_BAD])
+def test_design_bad_config(refusals, k):
+    message = DESIGN_BAD[k][1]
+    p = refusals[f"design {k}"]
     assert p.returncode == 2 and p.stdout == ""
     assert len(p.stderr.strip().splitlines()) == 1 and message in p.stderr
 
 
-def test_design_missing_config_and_bad_seed(tmp_path):
-    p = run("design", "--config", str(tmp_path / "none.toml"))
+def test_design_missing_config_and_bad_seed(refusals):
+    p = refusals["missing config"]
     assert p.returncode == 2 and "does not exist" in p.stderr
-    p = run("design", "--seed", "x")
+    p = refusals["bad seed"]
     assert p.returncode == 2 and "--seed" in p.stderr
 
 
