@@ -215,6 +215,26 @@ def test_certified_reports_its_progress():
     assert quiet.upper == cert.upper and quiet.lower == cert.lower and quiet.n_boxes == cert.n_boxes
 
 
+def test_certified_snapshots_are_the_runs_of_smaller_budgets():
+    """One branch and bound to 40 sub-boxes keeps, at the budgets asked, the certificate
+    that a run with that budget gives (each run separately here); a budget below the
+    box's first subdivision is refused by name."""
+    tol = tl.tolerance_vector(0.01, 0.0, math.radians(0.02))
+    box, center = (4.0, 4.0, 3.0), G_STAR.home + np.array([15.0, 15.0, 10.0])
+    big = tl.certified(G_STAR, tol, box=box, center=center, max_boxes=40, rtol=1e-3, snapshots=(9, 20, 40))
+    assert set(big.snapshots) == {9, 20, 40}
+    for budget, snap in big.snapshots.items():
+        alone = tl.certified(G_STAR, tol, box=box, center=center, max_boxes=budget, rtol=1e-3)
+        assert snap.upper == alone.upper and snap.lower == alone.lower
+        assert (snap.n_boxes, snap.converged) == (alone.n_boxes, alone.converged)
+    assert big.snapshots[40].upper == big.upper and big.snapshots[9].n_boxes < big.snapshots[20].n_boxes
+    assert np.all(big.snapshots[9].upper.array() >= big.upper.array())
+    with pytest.raises(InputError, match="between 1 and max_boxes"):
+        tl.certified(G_STAR, tol, box=box, center=center, max_boxes=40, snapshots=(50,))
+    with pytest.raises(InputError, match="another subdivision of the box"):
+        tl.certified(G_STAR, tol, box=casestudy.BOX, max_boxes=60, snapshots=(10,))
+
+
 def test_mirror_symmetry_of_the_worst_case():
     P0 = np.array([[7.0, 9.0, 70.0], [-12.0, 4.0, 80.0]])
     tol = tl.tolerance_vector(0.02, math.radians(0.03), math.radians(0.05))

@@ -56,7 +56,9 @@ class Certificate(NamedTuple):
     actually found (:func:`deltalib.tolerance.worst_case` at the sub-box centres and
     corners), so the true maxima lie in [lower, upper].  ``n_boxes``: sub-boxes of the
     region evaluated; ``converged``: every bound within ``rtol`` of ``lower``;
-    ``seconds``: wall time.
+    ``seconds``: wall time; ``snapshots``: {budget: Certificate}, the certificate that
+    the same branch and bound gives with ``max_boxes`` = budget, for each budget asked of
+    :func:`certified` (``seconds`` the time it took to reach it within this run).
     """
 
     upper: Estimate
@@ -64,6 +66,7 @@ class Certificate(NamedTuple):
     n_boxes: int
     converged: bool
     seconds: float
+    snapshots: dict = {}
 
 
 # --------------------------------------------------------------------------- expressions
@@ -326,7 +329,7 @@ def _sub_box_bound(c, fns, lo, hi, t, d_guess, classic: bool):
 
 # --------------------------------------------------------------------------- the bound
 def certified(model, tol, *, point=None, box=None, center=None, rtol: float = 0.05,
-              max_boxes: int = 400, progress=None) -> Certificate:
+              max_boxes: int = 400, progress=None, snapshots=()) -> Certificate:
     """Guaranteed upper bound on the raw errors over the tolerance box, with codac.
 
     ``model``: a Geometry (its nominal robot) or a Robot; ``tol`` (33,), any classes.
@@ -338,7 +341,10 @@ def certified(model, tol, *, point=None, box=None, center=None, rtol: float = 0.
     ``max_boxes`` sub-boxes have been evaluated (``converged`` False; the bound is
     guaranteed either way).  ``progress(n, max_boxes)``, when given, is called after
     each bisection with the sub-boxes evaluated so far, and once at the end as
-    ``progress(n, n)``.
+    ``progress(n, n)``.  ``snapshots``: budgets below ``max_boxes`` at which to keep the
+    certificate too (:attr:`Certificate.snapshots`): the branch and bound is deterministic
+    and its first steps do not depend on the budget, so one run gives the certificates
+    of several budgets at the cost of the largest.
 
     Raises :class:`~deltalib.errors.UnreachableError` when part of the region is not
     proved inside W, :class:`~deltalib.errors.SingularityError` when J cannot be enclosed
@@ -355,6 +361,13 @@ def certified(model, tol, *, point=None, box=None, center=None, rtol: float = 0.
         raise InputError(f"rtol={rtol!r} must be positive and finite")
     if int(max_boxes) < 1:
         raise InputError(f"max_boxes={max_boxes!r} must be at least 1")
+    try:
+        wanted = sorted({int(s) for s in snapshots})
+    except (TypeError, ValueError):
+        raise InputError(f"snapshots={snapshots!r} must be budgets of sub-boxes (integers)") from None
+    if wanted and (wanted[0] < 1 or wanted[-1] > int(max_boxes)):
+        raise InputError(f"snapshots={snapshots!r} must lie between 1 and max_boxes = {max_boxes}")
+    taken: dict = {}
     if box is not None:  # a leaf of the branch and bound: corners, bounds, deviation (~1 kB)
         _budget.check_grid("the certified bound's branch and bound", int(max_boxes), 1000, unit="boxes")
     if point is not None:
@@ -428,6 +441,10 @@ def certified(model, tol, *, point=None, box=None, center=None, rtol: float = 0.
     counts = np.maximum(1, np.ceil(span / (b_min / 6.0))).astype(int)
     if int(np.prod(counts)) + 2 > max_boxes:
         counts = np.ones(3, int)
+    if wanted and int(np.prod(counts)) > 1 and int(np.prod(counts)) + 2 > wanted[0]:
+        raise InputError(f"snapshots={snapshots!r}: a budget below {int(np.prod(counts)) + 2} sub-boxes "
+                         f"starts from another subdivision of the box than max_boxes = {max_boxes}; ask "
+                         "budgets of at least that")
     d0 = 1.5 * L[:3] + 1e-9 * max(1.0, float(np.max(span)))
     edges = [np.linspace(lo[k], hi[k], counts[k] + 1) for k in range(3)]
     for i in range(counts[0]):
@@ -437,6 +454,11 @@ def certified(model, tol, *, point=None, box=None, center=None, rtol: float = 0.
                 bhi = np.array([edges[0][i + 1], edges[1][j + 1], edges[2][k + 1]])
                 bound(blo, bhi, d0)
     converged = False
+
+    def snapshot(done):
+        up = np.max([leaf[4] for leaf in leaves], axis=0)
+        return Certificate(Estimate(*up), Estimate(*L), n_boxes, done, time.perf_counter() - start)
+
     while True:
         if pending:
             wc = worst_case(ref, np.array(pending), t).estimate.array().max(axis=0)
@@ -451,6 +473,9 @@ def certified(model, tol, *, point=None, box=None, center=None, rtol: float = 0.
         if now <= 1.0 + rtol:
             converged = True
             break
+        for s in wanted:  # a run with this budget would stop here
+            if s not in taken and (n_boxes + 2 > s or box is None):
+                taken[s] = snapshot(False)
         if n_boxes + 2 > max_boxes or box is None:
             break
         heapq.heappop(leaves)
@@ -470,4 +495,12 @@ def certified(model, tol, *, point=None, box=None, center=None, rtol: float = 0.
         raise SingularityError(f"no finite bound for {ref} with these tolerances within "
                                f"{max_boxes} sub-boxes (the enclosure of Jp^-1 over the largest ones is "
                                "unbounded): allow more sub-boxes")
-    return Certificate(Estimate(*upper), Estimate(*L), n_boxes, converged, time.perf_counter() - start)
+    final = Certificate(Estimate(*upper), Estimate(*L), n_boxes, converged, time.perf_counter() - start)
+    for s in wanted:  # budgets the run did not stop at (it converged first, or the largest)
+        taken.setdefault(s, final)
+    for s, c in taken.items():
+        if not np.all(np.isfinite(c.upper.array())):
+            raise SingularityError(f"no finite bound for {ref} with these tolerances within {s} sub-boxes "
+                                   "(the enclosure of Jp^-1 over the largest ones is unbounded): allow more "
+                                   "sub-boxes, or ask no snapshot at that budget")
+    return final._replace(snapshots={s: taken[s] for s in wanted})
