@@ -114,6 +114,141 @@ def test_bad_input_one_line_exit_2(args, message):
     assert len(lines) == 1 and message in lines[0], res.stderr
 
 
+# --------------------------------------------------------------------------- the old options
+#: What ``tolerance`` printed (--json) for the old options before the tolerances covered
+#: the robot model's 33 parameters: the 18-entry model of deltalib/tolerance.py at commit
+#: 8ab5f01, run once with these arguments.
+OLD_POINT = ["--point", "5,-5,75", "--tol-length", "0.01", "--tol-angle-deg", "0.01", "--eps-deg", "0.02",
+             "--samples", "500", "--seed", "3"]
+OLD_POINT_JSON = (
+    {'linear': {'dx': 0.09908988270812044,
+                'dy': 0.08861393742588872,
+                'dz': 0.04210336627275452,
+                'overall': 0.10192029246699866},
+     'worst_case': {'dx': 0.09910170889997527,
+                    'dy': 0.08864351815137894,
+                    'dz': 0.042119485677744706,
+                    'overall': 0.1019602427271},
+     'monte_carlo': {'dx': 0.05075105476951247,
+                     'dy': 0.05663120185147985,
+                     'dz': 0.020159465065319182,
+                     'overall': 0.057078275428492774,
+                     'samples': 500,
+                     'quantiles': {'0.5': {'dx': 0.01234261666868175,
+                                           'dy': 0.012630958810138981,
+                                           'dz': 0.005017253042673531,
+                                           'overall': 0.022327066865279917},
+                                   '0.9': {'dx': 0.029770689308068744,
+                                           'dy': 0.027602824569892628,
+                                           'dz': 0.011400591822365415,
+                                           'overall': 0.0373431260182098},
+                                   '0.99': {'dx': 0.04319962621909065,
+                                            'dy': 0.04208823725384764,
+                                            'dz': 0.018226639835921495,
+                                            'overall': 0.04801681972625093}}},
+     'certified': {'dx': 0.09962615249398987,
+                   'dy': 0.08911896804838683,
+                   'dz': 0.04276000488440945,
+                   'overall': 0.10285745277444858,
+                   'lower': {'dx': 0.09910170889997527,
+                             'dy': 0.08864351815137894,
+                             'dz': 0.042119485677744706,
+                             'overall': 0.1019602427271},
+                   'converged': True,
+                   'n_boxes': 1}})
+OLD_BOX = ["--box", "40,40,30", "--grid", "5,5,4", "--tol-length", "0.01", "--tol-angle-deg", "0.005",
+           "--accuracy", "0.175,0.175,0.2", "--max-boxes", "30", "--samples", "200", "--seed", "1"]
+OLD_BOX_JSON = (
+    {'linear': {'dx': 0.08033878365036667,
+                'dy': 0.07326983902889475,
+                'dz': 0.033105729252599865,
+                'overall': 0.08058950725597319},
+     'worst_case': {'dx': 0.08035912974908044,
+                    'dy': 0.07328908249505695,
+                    'dz': 0.03313648451323559,
+                    'overall': 0.08060934615581791},
+     'monte_carlo': {'dx': 0.041312385925134976,
+                     'dy': 0.04636019128038882,
+                     'dz': 0.019604844789149922,
+                     'overall': 0.04780822946257322,
+                     'samples': 200,
+                     'quantiles': {'0.5': {'dx': 0.011690925554884685,
+                                           'dy': 0.009442499119647091,
+                                           'dz': 0.005398964253224392,
+                                           'overall': 0.01898339920895553},
+                                   '0.9': {'dx': 0.024880631789290675,
+                                           'dy': 0.02360670691863955,
+                                           'dz': 0.011511485405989674,
+                                           'overall': 0.03283939707656913},
+                                   '0.99': {'dx': 0.037754697630326385,
+                                            'dy': 0.039664568982462935,
+                                            'dz': 0.016598189933891498,
+                                            'overall': 0.04103564135931755}}},
+     'certified': {'dx': 0.6817054316072376,
+                   'dy': 0.6271639345095897,
+                   'dz': 0.26895289207733547,
+                   'overall': 0.8562252780156335,
+                   'lower': {'dx': 0.07589843625681425,
+                             'dy': 0.0715441662789047,
+                             'dz': 0.03313648451323559,
+                             'overall': 0.07838808789512265},
+                   'converged': False,
+                   'n_boxes': 30},
+     'allowable': {'tol_length': 0.021877577395889244, 'axis': 'x'}})
+#: The first-order T_d of G* over the default 11 x 11 x 9 grid, the twelve lengths alone,
+#: by the same module (min over points and axes of target / first-order error per unit T).
+OLD_T_D_LINEAR = 0.021837770071814155
+
+
+def differences(new, old, where="json"):
+    """{path: (new, old)} of the numbers that differ by more than 1e-11 relative (rounding),
+    and the keys or values of other types that differ."""
+    out = {}
+    if isinstance(old, dict):
+        for k in old:
+            out.update(differences(new[k], old[k], f"{where}.{k}") if k in new else {f"{where}.{k}": (None, old[k])})
+    elif isinstance(old, float):
+        if new != pytest.approx(old, rel=1e-11, abs=1e-15):
+            out[where] = (new, old)
+    elif new != old:
+        out[where] = (new, old)
+    return out
+
+
+def test_the_old_options_keep_their_numbers():
+    """A nominal robot with the old options (--tol-length, --tol-angle-deg, --eps-deg) gives
+    the old numbers: at a point all of them; over a box with a base-angle tolerance all but
+    those of the worst case, which is now the maximum over the box and no longer over its
+    vertices alone (it may only grow, by the interior gain of issue 20: a relative 1e-6
+    here), and what follows from it (the certified bound's lower end and starting margin,
+    T_d, which may only shrink)."""
+    res = run(*OLD_POINT, "--json")
+    assert res.returncode == 0, res.stderr
+    out = parse(res.stdout)
+    assert differences(out, OLD_POINT_JSON) == {}
+    assert set(out["certified"]) - set(OLD_POINT_JSON["certified"]) == {"gap", "covers"}
+    res = run(*OLD_BOX, "--json")
+    assert res.returncode == 0, res.stderr
+    out = parse(res.stdout)
+    diff = differences(out, OLD_BOX_JSON)
+    follows = {"json.worst_case.dx", "json.certified.lower.dx", "json.allowable.tol_length"}
+    follows |= {f"json.certified.{k}" for k in KEYS}
+    assert set(diff) <= follows, set(diff) - follows
+    for path, (new, old) in diff.items():
+        if path in ("json.worst_case.dx", "json.certified.lower.dx"):
+            assert old < new <= old * (1 + 2e-6)
+        elif path == "json.allowable.tol_length":
+            assert old * (1 - 2e-6) <= new < old
+        else:  # the bound: sound either way, from another starting margin
+            assert new == pytest.approx(old, rel=1e-7)
+    got = tl.allowable_length(G_STAR, casestudy.TARGETS, grid=tl.DEFAULT_GRID, estimator="linear")
+    assert got.tol_length == pytest.approx(OLD_T_D_LINEAR, rel=1e-12)
+    # issue 20: with the joint heights at +/- T too it drops to about 0.130 mm
+    both = tl.allowable_length(G_STAR, casestudy.TARGETS, grid=tl.DEFAULT_GRID, classes=("length", "height"),
+                               estimator="linear")
+    assert 0.0125 < both.tol_length < 0.0135
+
+
 # --------------------------------------------------------------------------- the whole model
 NEW = ["--tol-height", "0.01", "--tol-tilt-deg", "0.01", "--tol-platform-angle-deg", "0.01"]
 
