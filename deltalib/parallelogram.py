@@ -31,6 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import interrupt
 from . import robot as _robot
 from .errors import DeltaError, InputError
 from .geometry import as_angles, as_points
@@ -190,6 +191,7 @@ def _solve(par: Parallelogram, th, P, max_iter: int, tol: float) -> RodPose:
     scale = float(np.max(rods))
     step = np.zeros(batch + (6,))
     for it in range(1, max_iter + 1):
+        interrupt.check()  # a safe point at each Newton step
         q = np.einsum("...ab,...ijb->...ija", R, p)                        # Rot p_ij
         d = P[..., None, None, :] + q - B
         r = np.einsum("...k,...k->...", d, d) - rods**2                     # (..., 3, 2)

@@ -380,3 +380,53 @@ def test_allocation_bad_input():
         tl.allocate(G_STAR, casestudy.TARGETS, {"length": 0.0}, grid=(2, 2, 2))
     with pytest.raises(DeltaError, match="missed to first order by the fixed tolerances"):
         tl.allocate(G_STAR, casestudy.TARGETS, {"length": 1.0}, fixed={"eps": math.radians(1.0)}, grid=(2, 2, 2))
+
+
+# --------------------------------------------------------------------------- safe points
+def test_the_searches_and_the_monte_carlo_stop_at_safe_points(monkeypatch):
+    """deltalib.interrupt.check() runs at every evaluation of the worst case's searches
+    (vertices, ascents, enumeration) and between the compiled Monte Carlo's bounded
+    calls, on both backends; a signal raised there ends the estimate (nothing swallows
+    it)."""
+    from deltalib import interrupt
+    from deltalib.tolerance import montecarlo
+
+    rng = np.random.default_rng(12)
+    P = points(G_STAR, rng, n=40)
+    t = all_classes()
+    calls = []
+    monkeypatch.setattr(interrupt, "check", lambda: calls.append(1))
+    for bk in ("numpy", "numba"):
+        for kw in ({}, {"method": "enumerate"}):
+            calls.clear()
+            tl.worst_case(G_STAR, P[:2], tl.tolerance_vector(0.02) if kw else t, backend=bk, **kw)
+            # the enumeration: one evaluation (a compiled call: a check on each side); the
+            # search: the first-order vertices, then the ascents of 4 objectives x 2 starts
+            assert len(calls) >= ((2 if bk == "numba" else 1) if kw else 4 * 2 + 1)
+    calls.clear()
+    monkeypatch.setattr(montecarlo, "MC_CALL_ROBOTS", 10 * 200)  # 10 points a call
+    a = tl.monte_carlo(G_STAR, P, t, samples=200, backend="numba")
+    assert len(calls) >= 2 * 4
+    monkeypatch.setattr(montecarlo, "MC_CALL_ROBOTS", 1 << 22)
+    b = tl.monte_carlo(G_STAR, P, t, samples=200, backend="numba")
+    np.testing.assert_array_equal(a.estimate.array(), b.estimate.array())  # the split changes nothing
+    for p in tl.QUANTILES:
+        np.testing.assert_array_equal(a.quantiles[p].array(), b.quantiles[p].array())
+
+    def signal_at(k):
+        def check():
+            calls.append(1)
+            if len(calls) == k:
+                raise KeyboardInterrupt
+
+        return check
+
+    for bk in ("numpy", "numba"):
+        calls.clear()
+        monkeypatch.setattr(interrupt, "check", signal_at(5))
+        with pytest.raises(KeyboardInterrupt):
+            tl.worst_case(G_STAR, P, t, backend=bk)
+    calls.clear()
+    monkeypatch.setattr(interrupt, "check", signal_at(1))  # one chunk here
+    with pytest.raises(KeyboardInterrupt):
+        tl.monte_carlo(G_STAR, P, t, samples=200, backend="numpy")

@@ -24,6 +24,7 @@ import numpy as np
 from scipy import optimize
 
 from .. import backend as _backend
+from .. import interrupt
 from ..errors import DeltaError
 from ..geometry import as_points
 from .model import (KIND, LEG, LEG_SIGNS, N_PARAMETERS, Reference, _error_raw, active_parts,
@@ -95,7 +96,13 @@ def _objectives(e):
 class Problem:
     """Points, their commanded angles and the tolerance box of one estimate: evaluates
     the objectives (|e_x|, |e_y|, |e_z|, |e|, raw or after homing) and their gradients
-    for deviations given in the active (non-zero tolerance) columns."""
+    for deviations given in the active (non-zero tolerance) columns.
+
+    Every evaluation is a safe point of :mod:`deltalib.interrupt` (a signal recorded is
+    acted on before it, and after a compiled call): the searches of :func:`worst_case`
+    (first-order vertices, the ascent over vertices, the interior ascent, the bounded
+    optimisation, the enumeration) and the numpy Monte Carlo evaluate through it, in
+    chunks of at most about two million built robots."""
 
     def __init__(self, ref: Reference, P, t, *, homed: bool = False, backend: str = "numpy") -> None:
         self.ref = ref
@@ -132,11 +139,13 @@ class Problem:
         if self.backend == "numba":
             kern = _backend.kernels("tolerance")
             Q = np.ascontiguousarray(Qa if Qa.ndim == 3 else Qa[None], dtype=float)
-            e, ok = kern.errors(self.ref.base, self.ref.trig, P, th, Q, self.active.astype(np.int64),
-                                self.H, self.thH, self.homed)
+            with interrupt.compiled():  # a safe point on each side of the bounded call
+                e, ok = kern.errors(self.ref.base, self.ref.trig, P, th, Q, self.active.astype(np.int64),
+                                    self.H, self.thH, self.homed)
             if not ok.all():
                 self._raise(P, th, Qa)
             return _objectives(e)
+        interrupt.check()  # a safe point before each evaluation of the numpy path
         q = active_parts(Qa, self.active)
         e, ok = _error_raw(self.ref, P[:, None, :], th[:, None, :], q, invalid="nan")
         if self.homed:
@@ -161,11 +170,13 @@ class Problem:
         P, th = self.P[idx], self.theta[idx]
         if self.backend == "numba":
             kern = _backend.kernels("tolerance")
-            f, G, ok = kern.gradient(self.ref.base, self.ref.trig, P, th,
-                                     np.ascontiguousarray(Qa[:, None, :], dtype=float),
-                                     self.active.astype(np.int64), np.ascontiguousarray(obj, dtype=np.int64),
-                                     self.H, self.thH, self.homed)
+            with interrupt.compiled():
+                f, G, ok = kern.gradient(self.ref.base, self.ref.trig, P, th,
+                                         np.ascontiguousarray(Qa[:, None, :], dtype=float),
+                                         self.active.astype(np.int64), np.ascontiguousarray(obj, dtype=np.int64),
+                                         self.H, self.thH, self.homed)
             return f, G, ok
+        interrupt.check()
         q = self.full(Qa)
         e, ok = _error_raw(self.ref, P, th, q, invalid="nan")
         Pb = np.where(ok[:, None], P + e, P)

@@ -9,6 +9,7 @@ import numpy as np
 
 from .. import backend as _backend
 from .. import budget as _budget
+from .. import interrupt
 from ..errors import InputError
 from ..geometry import as_points
 from .estimators import Estimate, Problem, _chunks, _resolve
@@ -19,6 +20,9 @@ __all__ = ["QUANTILES", "MonteCarlo", "sample_deviations", "monte_carlo"]
 #: Quantiles the Monte Carlo estimator reports.
 QUANTILES = (0.5, 0.9, 0.99)
 _DISTRIBUTIONS = ("uniform", "normal")
+#: Built robots (points x samples) per call of the compiled Monte Carlo: a call is
+#: not interruptible, so a signal waits at most one call (a fraction of a second).
+MC_CALL_ROBOTS = 1 << 22
 #: The entries drawn after the classic 18 (so that their draws are as before).
 _LATER = np.setdiff1d(np.arange(N_PARAMETERS), CLASSIC)
 
@@ -97,8 +101,12 @@ def monte_carlo(model, points, tol, *, samples: int = 1000, seed=0, distribution
         kern = _backend.kernels("tolerance")
         cols = np.flatnonzero(np.any(q != 0.0, axis=0)).astype(np.int64)
         Q = np.ascontiguousarray(q[None][..., cols])
-        mx, qs, ok = kern.mc_reduce(ref.base, ref.trig, P, prob.theta, Q, cols, prob.H, prob.thH, prob.homed,
-                                    np.array(QUANTILES))
+        ok = np.ones(len(P), dtype=bool)
+        # bounded calls, a safe point between two (the points are independent)
+        for sl in _chunks(len(P), len(q), budget=MC_CALL_ROBOTS):
+            with interrupt.compiled():
+                mx[sl], qs[:, sl], ok[sl] = kern.mc_reduce(ref.base, ref.trig, P[sl], prob.theta[sl], Q, cols,
+                                                           prob.H, prob.thH, prob.homed, np.array(QUANTILES))
         if not ok.all():
             i = int(np.argmin(ok))
             prob.on("numpy").values(slice(i, i + 1), q[:, prob.active])  # raises by name
