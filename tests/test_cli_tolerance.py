@@ -326,6 +326,17 @@ def test_a_robot_file_is_toleranced_as_it_is(tmp_path):
     (["--point", "0,0,75", "--tol-length", "0.01", "--tol-height", "-1"], "--tol-height must be non-negative"),
     (["--point", "0,0,75", "--tol-length", "0.01", "--tol-tilt-deg", "50"], "beyond deltalib.robot's limit"),
     (["--point", "0,0,75", "--tol-length", "0.01", "--tol-platform-angle-deg", "95"], "below 90 degrees"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--tol-height", "nan"], "--tol-height: expected a finite"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--tol-tilt-deg", "-1"], "--tol-tilt-deg must be non-negative"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--tol-platform-angle-deg", "-0.5"],
+     "--tol-platform-angle-deg must be non-negative"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--tol-height", "100"], "h_1 = 100) cannot assemble"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--accuracy", "0.175,0.175,0.2", "--allocate",
+      "--cost", "length=1,length=2"], "class length given twice"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--accuracy", "0.175,0.175,0.2", "--allocate",
+      "--cost", "length=inf"], "length = 'inf' is not a finite number"),
+    (["--point", "0,0,75", "--tol-length", "0.01", "--tol-height", "0.01", "--after-homing",
+      "--accuracy", "0.001,0.001,0.001"], "missed even with exact links"),
 ])
 def test_bad_new_options_one_line_exit_2(args, message):
     res = run(*args, "--json")

@@ -38,7 +38,7 @@ def parse_costs(text: str) -> dict:
         try:
             w = number(value.strip())
         except Exception:
-            raise CLIError(f"--cost: the weight of {name} = {value.strip()!r} is not a number") from None
+            raise CLIError(f"--cost: the weight of {name} = {value.strip()!r} is not a finite number") from None
         if not w > 0:
             raise CLIError(f"--cost: the weight of {name} must be positive, got {w:g}")
         out[name] = w
