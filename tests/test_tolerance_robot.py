@@ -385,8 +385,9 @@ def test_allocation_bad_input():
 # --------------------------------------------------------------------------- safe points
 def test_the_searches_and_the_monte_carlo_stop_at_safe_points(monkeypatch):
     """deltalib.interrupt.check() runs at every evaluation of the worst case's searches
-    (vertices, ascents, enumeration) and between the compiled Monte Carlo's bounded
-    calls, on both backends; a signal raised there ends the estimate (nothing swallows
+    (vertices, ascents, enumeration), between the compiled Monte Carlo's bounded calls, on
+    both backends, and between the first-order estimate's chunks of points; splitting
+    changes no result, and a signal raised there ends the estimate (nothing swallows
     it)."""
     from deltalib import interrupt
     from deltalib.tolerance import montecarlo
@@ -407,11 +408,21 @@ def test_the_searches_and_the_monte_carlo_stop_at_safe_points(monkeypatch):
     monkeypatch.setattr(montecarlo, "MC_CALL_ROBOTS", 10 * 200)  # 10 points a call
     a = tl.monte_carlo(G_STAR, P, t, samples=200, backend="numba")
     assert len(calls) >= 2 * 4
-    monkeypatch.setattr(montecarlo, "MC_CALL_ROBOTS", 1 << 22)
+    monkeypatch.setattr(montecarlo, "MC_CALL_ROBOTS", 1 << 40)  # one call
     b = tl.monte_carlo(G_STAR, P, t, samples=200, backend="numba")
     np.testing.assert_array_equal(a.estimate.array(), b.estimate.array())  # the split changes nothing
     for p in tl.QUANTILES:
         np.testing.assert_array_equal(a.quantiles[p].array(), b.quantiles[p].array())
+
+    from deltalib.tolerance import estimators
+
+    for homed in (False, True):  # the first-order estimate: a safe point per chunk of points
+        whole = tl.linear(G_STAR, P, t, homed=homed).array()
+        calls.clear()
+        monkeypatch.setattr(estimators, "LINEAR_CHUNK", 10)
+        np.testing.assert_array_equal(tl.linear(G_STAR, P, t, homed=homed).array(), whole)
+        assert len(calls) == 4
+        monkeypatch.setattr(estimators, "LINEAR_CHUNK", 32_768)
 
     def signal_at(k):
         def check():

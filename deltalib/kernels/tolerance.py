@@ -35,7 +35,7 @@ import numpy as np
 from .jit import inline, jit, pjit, prange
 from .robot import NL, meet, table, true_angle
 
-__all__ = ["errors", "gradient", "mc_reduce", "NQ"]
+__all__ = ["errors", "gradient", "mc_tables", "mc_reduce", "NQ"]
 
 #: Entries of a deviation vector (11 parameters x 3 legs, parameter-major).
 NQ = 33
@@ -406,16 +406,25 @@ def _reduce(T, EH, homed, P, theta, qs, mx, quant, ok):
                 quant[j, p, o] = res[j, o]
 
 
-def mc_reduce(base, trig, P, theta, Q, cols, H, thH, homed, qs):
-    """Per point: the largest |e_x|, |e_y|, |e_z|, |e| over the K deviations Q (1, K, m)
-    (mx, (n, 4)), their quantiles qs (quant, (len(qs), n, 4)), and ok (n,): False where
-    some built robot cannot close at that point or at home (its values are then NaN)."""
+def mc_tables(base, trig, Q, cols, H, thH, homed):
+    """The leg tables T (K, 3, NL) of the K built robots Q (1, K, m), their errors at home
+    EH (K, 3) (with ``homed``) and okH (K,): False where one cannot close at home."""
     K = Q.shape[1]
-    n = P.shape[0]
     T = np.empty((K, 3, NL))
     EH = np.zeros((K, 3))
     okH = np.ones(K, dtype=np.bool_)
     _tables(base, trig, Q, cols, H, thH, homed, T, EH, okH)
+    return T, EH, okH
+
+
+def mc_reduce(base, trig, P, theta, Q, cols, H, thH, homed, qs, tables=None):
+    """Per point: the largest |e_x|, |e_y|, |e_z|, |e| over the K deviations Q (1, K, m)
+    (mx, (n, 4)), their quantiles qs (quant, (len(qs), n, 4)), and ok (n,): False where
+    some built robot cannot close at that point or at home (its values are then NaN).
+    ``tables``: the robots' :func:`mc_tables`, when computed already (a caller that
+    splits the points into several calls builds them once)."""
+    n = P.shape[0]
+    T, EH, okH = mc_tables(base, trig, Q, cols, H, thH, homed) if tables is None else tables
     mx = np.full((n, 4), np.nan)
     quant = np.full((len(qs), n, 4), np.nan)
     ok = np.ones(n, dtype=np.bool_)

@@ -40,6 +40,8 @@ _METHODS = ("vertex", "enumerate", "optimize")
 AUTO_MIN_WORK = 2_000_000
 #: Relative size of a first-order improvement that the interior ascent acts on.
 KKT_RTOL = 1e-10
+#: Points per step of the first-order estimate (a safe point between two steps).
+LINEAR_CHUNK = 32_768
 #: Iterations of the interior ascent.
 ASCENT_STEPS = 16
 
@@ -303,16 +305,23 @@ def linear(model, points, tol, *, homed: bool = False) -> Estimate:
     t = check_tolerances(ref, tol)
     P = as_points(points)
     theta = ref.ik(P)
-    if not homed:
-        Jinv, k = _nominal_factors(ref, P, theta)
-        est, _ = _first_order(Jinv, k, t)
-        return Estimate(*np.moveaxis(est, -1, 0))
-    H, thH = home_point(ref)
-    M = _nominal_sensitivity(ref, P, theta) - _nominal_sensitivity(ref, H, thH)
-    per_axis = np.abs(M) @ t
-    active = np.flatnonzero(t > 0)
-    overall, _ = _zonotope_max(M[..., active] * t[active])
-    return Estimate(per_axis[..., 0], per_axis[..., 1], per_axis[..., 2], overall)
+    shape = P.shape[:-1]
+    Pf, thf = P.reshape(-1, 3), theta.reshape(-1, 3)
+    est = np.empty((len(Pf), 4))
+    if homed:
+        H, thH = home_point(ref)
+        SH = _nominal_sensitivity(ref, H, thH)
+        active = np.flatnonzero(t > 0)
+    for sl in _chunks(len(Pf), 1, budget=LINEAR_CHUNK):  # a safe point between two chunks
+        interrupt.check()
+        if not homed:
+            Jinv, k = _nominal_factors(ref, Pf[sl], thf[sl])
+            est[sl], _ = _first_order(Jinv, k, t)
+            continue
+        M = _nominal_sensitivity(ref, Pf[sl], thf[sl]) - SH
+        est[sl, :3] = np.abs(M) @ t
+        est[sl, 3], _ = _zonotope_max(M[..., active] * t[active])
+    return Estimate(*(est[:, o].reshape(shape) for o in range(4)))
 
 
 # --------------------------------------------------------------------------- worst case

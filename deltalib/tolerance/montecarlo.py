@@ -21,8 +21,8 @@ __all__ = ["QUANTILES", "MonteCarlo", "sample_deviations", "monte_carlo"]
 QUANTILES = (0.5, 0.9, 0.99)
 _DISTRIBUTIONS = ("uniform", "normal")
 #: Built robots (points x samples) per call of the compiled Monte Carlo: a call is
-#: not interruptible, so a signal waits at most one call (a fraction of a second).
-MC_CALL_ROBOTS = 1 << 22
+#: not interruptible, so a signal waits at most one call (about 0.3 s on two cores).
+MC_CALL_ROBOTS = 1 << 20
 #: The entries drawn after the classic 18 (so that their draws are as before).
 _LATER = np.setdiff1d(np.arange(N_PARAMETERS), CLASSIC)
 
@@ -102,11 +102,14 @@ def monte_carlo(model, points, tol, *, samples: int = 1000, seed=0, distribution
         cols = np.flatnonzero(np.any(q != 0.0, axis=0)).astype(np.int64)
         Q = np.ascontiguousarray(q[None][..., cols])
         ok = np.ones(len(P), dtype=bool)
-        # bounded calls, a safe point between two (the points are independent)
+        with interrupt.compiled():  # the robots' leg tables, once
+            tables = kern.mc_tables(ref.base, ref.trig, Q, cols, prob.H, prob.thH, prob.homed)
+        # then the points in bounded calls, a safe point between two (the points are independent)
         for sl in _chunks(len(P), len(q), budget=MC_CALL_ROBOTS):
             with interrupt.compiled():
                 mx[sl], qs[:, sl], ok[sl] = kern.mc_reduce(ref.base, ref.trig, P[sl], prob.theta[sl], Q, cols,
-                                                           prob.H, prob.thH, prob.homed, np.array(QUANTILES))
+                                                           prob.H, prob.thH, prob.homed, np.array(QUANTILES),
+                                                           tables=tables)
         if not ok.all():
             i = int(np.argmin(ok))
             prob.on("numpy").values(slice(i, i + 1), q[:, prob.active])  # raises by name
