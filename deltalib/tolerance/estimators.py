@@ -40,6 +40,8 @@ _METHODS = ("vertex", "enumerate", "optimize")
 AUTO_MIN_WORK = 2_000_000
 #: Relative size of a first-order improvement that the interior ascent acts on.
 KKT_RTOL = 1e-10
+#: Points per step of the first-order estimate (a safe point between two steps).
+LINEAR_CHUNK = 32_768
 #: Iterations of the interior ascent.
 ASCENT_STEPS = 16
 
@@ -96,7 +98,13 @@ def _objectives(e):
 class Problem:
     """Points, their commanded angles and the tolerance box of one estimate: evaluates
     the objectives (|e_x|, |e_y|, |e_z|, |e|, raw or after homing) and their gradients
-    for deviations given in the active (non-zero tolerance) columns."""
+    for deviations given in the active (non-zero tolerance) columns.
+
+    Every evaluation is a safe point of :mod:`deltalib.interrupt` (a signal recorded is
+    acted on before it, and after a compiled call): the searches of :func:`worst_case`
+    (first-order vertices, the ascent over vertices, the interior ascent, the bounded
+    optimisation, the enumeration) and the numpy Monte Carlo evaluate through it, in
+    chunks of at most about two million built robots."""
 
     def __init__(self, ref: Reference, P, t, *, homed: bool = False, backend: str = "numpy") -> None:
         self.ref = ref
@@ -133,11 +141,13 @@ class Problem:
         if self.backend == "numba":
             kern = _backend.kernels("tolerance")
             Q = np.ascontiguousarray(Qa if Qa.ndim == 3 else Qa[None], dtype=float)
-            e, ok = kern.errors(self.ref.base, self.ref.trig, P, th, Q, self.active.astype(np.int64),
-                                self.H, self.thH, self.homed)
+            with interrupt.compiled():  # a safe point on each side of the bounded call
+                e, ok = kern.errors(self.ref.base, self.ref.trig, P, th, Q, self.active.astype(np.int64),
+                                    self.H, self.thH, self.homed)
             if not ok.all():
                 self._raise(P, th, Qa)
             return _objectives(e)
+        interrupt.check()  # a safe point before each evaluation of the numpy path
         q = active_parts(Qa, self.active)
         e, ok = _error_raw(self.ref, P[:, None, :], th[:, None, :], q, invalid="nan")
         if self.homed:
@@ -162,11 +172,13 @@ class Problem:
         P, th = self.P[idx], self.theta[idx]
         if self.backend == "numba":
             kern = _backend.kernels("tolerance")
-            f, G, ok = kern.gradient(self.ref.base, self.ref.trig, P, th,
-                                     np.ascontiguousarray(Qa[:, None, :], dtype=float),
-                                     self.active.astype(np.int64), np.ascontiguousarray(obj, dtype=np.int64),
-                                     self.H, self.thH, self.homed)
+            with interrupt.compiled():
+                f, G, ok = kern.gradient(self.ref.base, self.ref.trig, P, th,
+                                         np.ascontiguousarray(Qa[:, None, :], dtype=float),
+                                         self.active.astype(np.int64), np.ascontiguousarray(obj, dtype=np.int64),
+                                         self.H, self.thH, self.homed)
             return f, G, ok
+        interrupt.check()
         q = self.full(Qa)
         e, ok = _error_raw(self.ref, P, th, q, invalid="nan")
         Pb = np.where(ok[:, None], P + e, P)
@@ -293,16 +305,23 @@ def linear(model, points, tol, *, homed: bool = False) -> Estimate:
     t = check_tolerances(ref, tol)
     P = as_points(points)
     theta = ref.ik(P)
-    if not homed:
-        Jinv, k = _nominal_factors(ref, P, theta)
-        est, _ = _first_order(Jinv, k, t)
-        return Estimate(*np.moveaxis(est, -1, 0))
-    H, thH = home_point(ref)
-    M = _nominal_sensitivity(ref, P, theta) - _nominal_sensitivity(ref, H, thH)
-    per_axis = np.abs(M) @ t
-    active = np.flatnonzero(t > 0)
-    overall, _ = _zonotope_max(M[..., active] * t[active])
-    return Estimate(per_axis[..., 0], per_axis[..., 1], per_axis[..., 2], overall)
+    shape = P.shape[:-1]
+    Pf, thf = P.reshape(-1, 3), theta.reshape(-1, 3)
+    est = np.empty((len(Pf), 4))
+    if homed:
+        H, thH = home_point(ref)
+        SH = _nominal_sensitivity(ref, H, thH)
+        active = np.flatnonzero(t > 0)
+    for sl in _chunks(len(Pf), 1, budget=LINEAR_CHUNK):  # a safe point between two chunks
+        interrupt.check()
+        if not homed:
+            Jinv, k = _nominal_factors(ref, Pf[sl], thf[sl])
+            est[sl], _ = _first_order(Jinv, k, t)
+            continue
+        M = _nominal_sensitivity(ref, Pf[sl], thf[sl]) - SH
+        est[sl, :3] = np.abs(M) @ t
+        est[sl, 3], _ = _zonotope_max(M[..., active] * t[active])
+    return Estimate(*(est[:, o].reshape(shape) for o in range(4)))
 
 
 # --------------------------------------------------------------------------- worst case
