@@ -45,6 +45,7 @@ from .level1 import (CHECKPOINT_EVERY_S, CONSTRAINT_NAMES, CONSTRAINT_NAMES_USAB
 from .level2 import Level2Result, error_curves, level2, worst_error_points
 from .runs import STAGES, as_checkpoint, bars
 from .sizing import MEMBER_CHUNK, design_memory, ga_memory, sized, slab_points
+from .machine import reject_unserved
 from .usable import box_usable, grid_measures, reject_unusable
 from .workspace import box_check, grid_slabs
 
@@ -313,9 +314,15 @@ def _design(config: DesignConfig, progress, backend: str, ck) -> DesignResult:
     # the test it fails, in ``rejected`` (deltalib.usable.reject_unusable)
     members, rejected = reject_unusable(members, config.box, config.center, n=config.grid,
                                         limits=config.limits, backend=backend)
+    # --- with a [motor] and a [task]: a member whose motors cannot serve the task at every
+    # point of the full grid of W_P (Level 1 checks the coarse grid) is dropped too
+    # (deltalib.machine.reject_unserved)
+    members, unserved = reject_unserved(members, config.machine, config.box, config.center, n=config.grid)
+    rejected = rejected + unserved
     if not members:
-        raise DesignError(f"every one of the {len(rejected)} Pareto members breaks the margins or joint "
-                          f"limits over the full grid of W_P: " + "; ".join(r["detail"] for r in rejected))
+        raise DesignError(f"every one of the {len(rejected)} Pareto members breaks the margins, joint "
+                          f"limits or the motors' limits over the full grid of W_P: "
+                          + "; ".join(r["detail"] for r in rejected))
     ok = [m for m in members if m.selectable]
     if not ok:
         if all(m.level2 is None for m in members) and all(m.level2_error for m in members):

@@ -56,7 +56,7 @@ from .usable import COARSE_GRID, pose_check
 from .workspace import box_axes, box_check, box_corners, box_grid, h
 
 __all__ = ["PLACEHOLDER_F", "CONSTRAINT_NAMES", "CONSTRAINT_NAMES_USABLE", "constraint_names",
-           "usable_margin", "prescribed_points", "prescribed_axes", "grid_axes", "evaluate_design",
+           "usable_margin", "served_margin", "prescribed_points", "prescribed_axes", "grid_axes", "evaluate_design",
            "dominates", "best_first", "ByName", "Level1Result", "DeltaDesignProblem",
            "GenerationProgress", "CHECKPOINT_EVERY_S", "level1"]
 
@@ -73,8 +73,24 @@ CONSTRAINT_NAMES_USABLE = CONSTRAINT_NAMES + ("usable",)
 
 def constraint_names(config: DesignConfig) -> tuple:
     """The Level 1 constraints for ``config``: :data:`CONSTRAINT_NAMES`, plus "usable"
-    when margins or joint limits are set (with none set, nothing is checked: no cost)."""
-    return CONSTRAINT_NAMES if config.limits.trivial else CONSTRAINT_NAMES_USABLE
+    when margins or joint limits are set (with none set, nothing is checked: no cost),
+    plus "served" when the config's machine has a ``[motor]`` limit and a ``[task]``
+    (:func:`served_margin`)."""
+    names = CONSTRAINT_NAMES if config.limits.trivial else CONSTRAINT_NAMES_USABLE
+    return names + (("served",) if config.machine.serves else ())
+
+
+def served_margin(geometry: Geometry, config: DesignConfig, n=None) -> float:
+    """The "served" constraint value (feasible when <= 0) over an ``n`` grid of W_P
+    (default :data:`deltalib.usable.COARSE_GRID`): the largest demand of the config's
+    ``[task]`` over the ``[motor]``'s limit at any grid point, minus 1
+    (:func:`deltalib.machine.demand_margin`; +1 when a point is unreachable or
+    singular).  The design itself holds the same test over the full grid."""
+    from .machine import demand_margin
+
+    center = geometry.home if config.center is None else np.asarray(config.center, float)
+    pts = box_grid(config.box, center, COARSE_GRID if n is None else n).reshape(-1, 3)
+    return demand_margin(geometry, config.machine, pts)
 
 
 def usable_margin(geometry: Geometry, config: DesignConfig, n=None) -> float:
@@ -136,7 +152,9 @@ def evaluate_design(geometry: Geometry, config: DesignConfig, axes=None, *, back
     the corners (the default, the thesis's test) or over the box with
     ``constraint="box"``, 0 if every grid point of W_P is reachable and regular else 1],
     and with margins or joint limits set a fourth, :func:`usable_margin` over the coarse
-    grid (:func:`constraint_names`).
+    grid, and with a ``[motor]`` and a ``[task]`` one more, :func:`served_margin`
+    (:func:`constraint_names`).  The objectives that evaluate the machine
+    (``cycle_time``, ``f_min``) receive ``config.machine``.
     ``axes``: the axes of the grid of W_P about the origin (precomputed by the
     optimiser); the objectives receive the grid as its axes
     (:class:`deltalib.objectives.GridPoints`), so the kappa_W / eta_W pass
@@ -153,17 +171,24 @@ def evaluate_design(geometry: Geometry, config: DesignConfig, axes=None, *, back
         g_ws = _corner_margin(geometry, config.box, center)
     else:
         g_ws = box_check(geometry, config.box, center).worst_h_relative  # h / (4 a^2 b^2)
-    extra = () if config.limits.trivial else (None,)
+    n_extra = len(constraint_names(config)) - len(CONSTRAINT_NAMES)
     if g_ws >= 0.0:  # eq. 2.41 is strict: a corner on the boundary of W fails
-        return placeholder, (g_asm, max(g_ws, 1e-16), 1.0) + (1.0,) * len(extra)
-    if extra:
+        return placeholder, (g_asm, max(g_ws, 1e-16), 1.0) + (1.0,) * n_extra
+    extra = ()
+    if not config.limits.trivial:
         g_us = usable_margin(geometry, config)
-        if g_us > 0.0:  # not usable: skip the objectives
-            return placeholder, (g_asm, g_ws, 1.0, g_us)
+        if g_us > 0.0:  # not usable: skip the objectives (and the motors' test)
+            return placeholder, (g_asm, g_ws, 1.0, g_us) + (1.0,) * (n_extra - 1)
         extra = (g_us,)
+    if config.machine.serves:
+        g_sv = served_margin(geometry, config)
+        if g_sv > 0.0:  # the motors cannot serve the task everywhere: skip the objectives
+            return placeholder, (g_asm, g_ws, 1.0) + extra + (g_sv,)
+        extra += (g_sv,)
     axes = grid_axes(config) if axes is None else axes
     points = GridPoints(*(ax + c for ax, c in zip(axes, center)))
-    values = _objectives.evaluate(objs, geometry, points, backend=backend)
+    values = _objectives.evaluate(objs, geometry, points, backend=backend,
+                                  machine=config.machine if config.machine.given else None)
     if values is None:  # a grid point outside W or singular: the objectives do not exist
         return placeholder, (g_asm, g_ws, 1.0) + extra
     return tuple(o.minimised(values[o.name]) for o in objs), (g_asm, g_ws, 0.0) + extra

@@ -52,7 +52,7 @@ from .motion import LAWS, Cycle, CycleProfile, cycle_scale, placements
 from .workspace import box_axes, grid_slabs
 
 __all__ = ["Machine", "MACHINE_SECTIONS", "machine_from_tables", "box_served", "BoxServed",
-           "demand_margin", "cycle_time", "f_min", "CYCLE_SAMPLES", "F_MIN_GRID", "CYCLE_AT"]
+           "demand_margin", "reject_unserved", "cycle_time", "f_min", "CYCLE_SAMPLES", "F_MIN_GRID", "CYCLE_AT"]
 
 #: The config sections and their keys.
 MACHINE_SECTIONS = {
@@ -288,6 +288,50 @@ def box_served(geometry, machine: Machine, size, center=None, *, n=(11, 11, 9)) 
                 i = int(np.argmax(m > 1.0))
                 bad, reason = pts[i].copy(), f"{what} of motor {int(np.argmax(r[i])) + 1}"
     return BoxServed(bad is None, worst, bad, reason)
+
+
+def reject_unserved(members, machine: Machine, size, center=None, *, n):
+    """Split a Pareto set into the members whose motors serve the task at every point of
+    the ``n`` grid of the box ``size`` about ``center`` (default each member's home) and
+    the others: ``(kept, rejected)``, as :func:`deltalib.usable.reject_unusable` does.
+
+    ``kept``: the served members in their order, and the members whose own steps failed
+    (they carry their ``error``).  ``rejected``: one JSON-ready dict per other member:
+    ``a``, ``b``, ``R``, ``r``, ``objectives``, ``min_type1``, ``min_type2``, ``reason``
+    ("motors: torque of motor i" or "motors: speed of motor i", or "motors: outside W"),
+    ``point`` (the first grid point not served), ``worst`` (the largest demand over its
+    limit) and ``detail`` (one line).  A machine that does not serve a task
+    (:attr:`Machine.serves`) keeps every member and evaluates nothing."""
+    if not machine.serves:
+        return tuple(members), ()
+    kept, rejected = [], []
+    for m in members:
+        if getattr(m, "error", None) is not None:
+            kept.append(m)
+            continue
+        try:
+            res = box_served(m.geometry, machine, size, center, n=n)
+        except InputError:
+            raise
+        except DeltaError as exc:  # a grid point unreachable or singular
+            res = BoxServed(False, math.inf, None, f"outside W ({exc})")
+        if res.served:
+            kept.append(m)
+            continue
+        pt = None if res.first_bad is None else [float(v) for v in res.first_bad]
+        worst = float(res.worst)
+        detail = (f"the {res.reason} exceeds its limit at the grid point {pt} (largest demand "
+                  f"{worst:.4g} times the limit)" if pt is not None else f"the motors: {res.reason}")
+        rejected.append({**m.geometry.as_dict(), "objectives": {k: float(v) for k, v in m.objectives.items()},
+                         "min_type1": _finite_or_none(getattr(m, "min_type1", None)),
+                         "min_type2": _finite_or_none(getattr(m, "min_type2", None)),
+                         "reason": f"motors: {res.reason}", "point": pt,
+                         "worst": worst if math.isfinite(worst) else None, "detail": detail})
+    return tuple(kept), tuple(rejected)
+
+
+def _finite_or_none(v):
+    return None if v is None or not math.isfinite(float(v)) else float(v)
 
 
 def demand_margin(geometry, machine: Machine, points) -> float:

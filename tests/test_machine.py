@@ -172,3 +172,82 @@ def test_the_objectives_need_the_machine_and_evaluate_it():
     # a design whose motors cannot even hold it has no cycle time: the objective does not exist
     weak = machine(motor__max_torque_Nm=0.01)
     assert objectives.evaluate(("cycle_time",), G_STAR, points, machine=weak) is None
+
+
+# ------------------------------------------------------------------ a design with motors
+def _design_config(**level1):
+    from deltalib.config import config_from_dict
+
+    return config_from_dict({
+        "workspace": {"unit": "cm", "grid": [12, 12, 8]}, "ga": {"population": 10, "generations": 4},
+        "motor": dict(max_torque_Nm=50.0, max_speed_rpm=2500.0, inertia_kgm2=0.6e-4, gear=10),
+        "masses": dict(platform_kg=0.4, payload_kg=0.5, arm_kg_per_m=0.94, rod_kg_per_m=0.093),
+        "task": dict(speed_m_s=3.0, acceleration_m_s2=15.0), **({"level1": level1} if level1 else {})})
+
+
+def _speed_rpm_over_grid(geometry, config):
+    """Every motor's largest speed at every grid point of W_P, rpm, from the inverse of
+    the Jacobian alone: the platform at 3 m/s along row i of J^-1 turns motor i fastest."""
+    from deltalib import kinematics
+    from deltalib.dynamics import RPM
+    from deltalib.workspace import box_grid
+
+    P = box_grid(config.box, geometry.home, config.grid).reshape(-1, 3)
+    Jinv = np.linalg.inv(kinematics.jacobian(geometry, P) * 0.01)
+    return config.machine.task.speed_m_s * np.linalg.norm(Jinv, axis=-1) * config.machine.motor.gear / RPM, P
+
+
+def _torque_ok_over_grid(geometry, config):
+    from deltalib.workspace import box_grid
+
+    P = box_grid(config.box, geometry.home, config.grid).reshape(-1, 3)
+    need = config.machine.dynamics(geometry).demand(P, config.machine.task).torque_Nm
+    return bool(np.all(need <= config.machine.motor.max_torque_Nm))
+
+
+def test_a_design_with_motors_returns_only_members_served_at_every_grid_point(monkeypatch):
+    from deltalib import design as D
+    from deltalib import level1 as L1
+
+    cfg = _design_config()
+    assert L1.constraint_names(cfg)[-1] == "served"
+    # Level 1 told that every design is served: the design's own test over the full grid
+    # must drop the members whose motors run too fast somewhere
+    monkeypatch.setattr(L1, "served_margin", lambda g, c, n=None: -1.0)
+    res = D.design(cfg)
+    assert res.rejected, "the speed limit should bind for some members"
+    for m in res.members:
+        rpm, _ = _speed_rpm_over_grid(m.geometry, cfg)
+        assert rpm.max() <= 2500.0 and _torque_ok_over_grid(m.geometry, cfg)
+    for r in res.rejected:
+        g = Geometry(a=r["a"], b=r["b"], R=r["R"], r=r["r"])
+        rpm, P = _speed_rpm_over_grid(g, cfg)
+        assert r["reason"].startswith("motors: speed of motor")
+        i = int(r["reason"].split()[-1]) - 1
+        k = int(np.argmin(np.linalg.norm(P - np.asarray(r["point"]), axis=1)))
+        assert rpm[k, i] > 2500.0 and math.isclose(r["worst"], rpm.max() / 2500.0, rel_tol=1e-9)
+        assert "speed of motor" in r["detail"]
+    # with Level 1's own coarse test the members are served too
+    monkeypatch.undo()
+    res = D.design(cfg)
+    for m in res.members:
+        rpm, _ = _speed_rpm_over_grid(m.geometry, cfg)
+        assert rpm.max() <= 2500.0 and _torque_ok_over_grid(m.geometry, cfg)
+
+
+def test_level1_with_cycle_time_runs_end_to_end():
+    from deltalib import design as D
+    from deltalib.level1 import prescribed_axes
+
+    cfg = _design_config(objectives=["kappa_W", "cycle_time"])
+    res = D.design(cfg)
+    assert tuple(res.level1.objectives) == ("kappa_W", "cycle_time")
+    for m in res.members:
+        pts = GridPoints(*prescribed_axes(m.geometry, cfg.box, cfg.center, cfg.grid))
+        assert m.objectives["cycle_time"] == cycle_time(m.geometry, pts, cfg.machine)
+    # the Pareto front: a stiffer member is never also faster
+    ct = [m.objectives["cycle_time"] for m in res.members]
+    kw = [m.objectives["kappa_W"] for m in res.members]
+    for i in range(len(ct)):
+        for j in range(len(ct)):
+            assert not (kw[i] < kw[j] and ct[i] < ct[j])
