@@ -160,6 +160,9 @@ class Cycle:
 
     @property
     def direction(self) -> np.ndarray:
+        q, rest = divmod(self.direction_deg, 90.0)
+        if rest == 0.0:  # along an axis: exact (a firmware frame's x is the thesis's y)
+            return np.array([(1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0)][int(q) % 4])
         d = math.radians(self.direction_deg)
         return np.array([math.cos(d), math.sin(d), 0.0])
 
@@ -293,18 +296,21 @@ class CycleProfile:
 
     A cycle that leaves the workspace or passes through a singularity raises
     :class:`~deltalib.errors.InputError` naming its centre and the first bad point.
+    ``show_point``: how such a message shows a centre (a function of a thesis-frame
+    point; default the point itself), for a robot typed in a firmware's frame.
     Attributes (stacked over placements k and instants n): ``inertial`` (k, n, 3) and
     ``gravity`` (k, n, 3) arm torques (N m at T = 1 s), ``speed`` (k, n, 3) arm speeds
     (rad/s at T = 1 s), ``points`` (k, n, 3).
     """
 
-    def __init__(self, dynamics: Dynamics, cycles, samples: int = DEFAULT_SAMPLES):
+    def __init__(self, dynamics: Dynamics, cycles, samples: int = DEFAULT_SAMPLES, *, show_point=None):
         if not isinstance(dynamics, Dynamics):
             raise InputError(f"expected a Dynamics, got {type(dynamics).__name__}")
         cycles = [cycles] if isinstance(cycles, Cycle) else list(cycles)
         if not cycles or not all(isinstance(c, Cycle) for c in cycles):
             raise InputError("cycles must be one Cycle or a non-empty sequence of them")
         self.dynamics, self.cycles = dynamics, cycles
+        self._show = (lambda p: p) if show_point is None else show_point
         first = cycles[0]
         same = all((c.unit_m, c.scale, c.direction_deg, c.law) == (first.unit_m, first.scale, first.direction_deg,
                                                                    first.law) for c in cycles)
@@ -326,11 +332,21 @@ class CycleProfile:
             speed = jm.theta_dot
         except DeltaError as exc:
             k = int(exc.index[0]) if getattr(exc, "index", None) else 0
-            where = ", ".join(f"{x:.6g}" for x in cycles[k].center)
+            where = self._where(k)
+            if show_point is not None and getattr(exc, "index", None):
+                # the kinematics names the point in the thesis frame: show it as the user's
+                bad = np.asarray(self._show(P[tuple(int(i) for i in exc.index)]), float)
+                why = "outside the workspace" if "outside" in str(exc) else "at or near a singularity"
+                raise InputError(f"the cycle about ({where}) cannot be run: it reaches "
+                                 f"({', '.join(f'{x:.6g}' for x in bad)}), {why}") from None
             raise InputError(f"the cycle about ({where}) cannot be run: {exc}") from None
         self.t = t
         self.points, self.inertial, self.gravity, self.speed = P, parts.inertial, parts.gravity, speed
         self.gear = dynamics.motor.gear
+
+    def _where(self, k: int) -> str:
+        """The centre of cycle ``k`` as a message shows it (``show_point``: a robot's frame)."""
+        return ", ".join(f"{x:.6g}" for x in np.asarray(self._show(np.asarray(self.cycles[k].center)), float))
 
     def torques(self, cycle_time_s: float) -> np.ndarray:
         """Motor torques (k, n, 3), N m, for the cycle run in ``cycle_time_s``."""
@@ -382,7 +398,7 @@ class CycleProfile:
             hold = np.max(np.abs(self.gravity), axis=(1, 2)) / self.gear
             if np.any(hold >= limit):
                 i = int(np.argmax(hold))
-                where = ", ".join(f"{x:.6g}" for x in self.cycles[i].center)
+                where = self._where(i)
                 raise InputError(f"the motors cannot hold the robot at rest on the cycle about ({where}): "
                                  f"{hold[i]:.6g} N m at the motor shaft, max_torque_Nm = {limit:g}")
             if method == "closed":

@@ -153,3 +153,115 @@ def test_hostile_input_is_one_line_and_status_2(name, words, hostile_runs):
     lines = p.stderr.splitlines()
     assert len(lines) == 1, p.stderr
     assert words in lines[0], (words, lines[0])
+
+
+# ------------------------------------------------------------------ a robot in Klipper's frame
+KLIPPER_MOTOR = "max_torque_Nm=1.5,max_speed_rpm=3000,inertia_kgm2=1e-5,gear=5"
+KLIPPER_MASSES = "platform_kg=0.2,payload_kg=0.1,arm_kg=0.1,rod_kg=0.02"
+
+
+@pytest.fixture(scope="module")
+def klipper_robot(tmp_path_factory):
+    """Klipper's example printer.cfg imported as a robot file (mm, Klipper's frame: z up
+    from the bed, steppers a, b, c, arm angles positive up)."""
+    from test_firmware import EXAMPLE
+
+    from deltalib.firmware import klipper
+    from deltalib.robotfile import save_machine
+
+    path = tmp_path_factory.mktemp("klipper") / "robot.toml"
+    save_machine(klipper.parse(EXAMPLE, source="example"), path)
+    return str(path)
+
+
+def _klipper_to_thesis(P):
+    """Klipper's (x, y, z) in the thesis frame, written out from deltalib.frames' notes:
+    X = -y, Y = x, Z = shoulder_height - z (412.9 mm in the example)."""
+    x, y, z = P
+    return np.array([-y, x, 412.9 - z])
+
+
+def _legs_as_steppers(legs):
+    """Per-leg values (thesis legs 1, 2, 3) as Klipper's steppers a, b, c: stepper c is
+    leg 1, a is leg 2, b is leg 3."""
+    return [legs[1], legs[2], legs[0]]
+
+
+def test_a_klipper_robot_types_and_reads_the_cycle_in_its_own_frame(klipper_robot):
+    from deltalib.robotfile import load_machine
+
+    robot = load_machine(klipper_robot).robot
+    at = [12.0, -8.0, 110.0]                       # Klipper's frame: above the bed
+    out = run_json("--robot", klipper_robot, "--motor", KLIPPER_MOTOR, "--masses", KLIPPER_MASSES,
+                   "--at", ",".join(map(str, at)), "--samples", "240", "--scale", "0.3")
+    motor = Motor(max_torque_Nm=1.5, max_speed_rpm=3000, inertia_kgm2=1e-5, gear=5)
+    masses = Masses(platform_kg=0.2, payload_kg=0.1, arm_kg=0.1, rod_kg=0.02)
+    dyn = Dynamics(robot, masses, motor)
+    # the stroke along Klipper's x is along the thesis's y (direction 90 degrees)
+    cyc = Cycle(_klipper_to_thesis(at), 1e-3, scale=0.3, direction_deg=90.0)
+    prof = CycleProfile(dyn, cyc, samples=240)
+    best = prof.min_cycle_time(motor)
+    loads = prof.loads(best.seconds)
+    assert out["unit"] == "mm" and out["min_cycle_time_s"] == pytest.approx(best.seconds, rel=1e-12)
+    for key in ("peak_torque_Nm", "rms_torque_Nm", "peak_speed_rpm"):
+        assert np.allclose(out[key], _legs_as_steppers(getattr(loads, key)), rtol=1e-12), key
+    # off the axis the three motors differ, so the order is seen
+    assert len({round(v, 9) for v in out["rms_torque_Nm"]}) == 3
+    assert out["limiting_actuator"] == "abc"[out["limiting_motor"] - 1]
+    assert _legs_as_steppers([1, 2, 3])[out["limiting_motor"] - 1] == best.motor
+
+
+def test_a_klipper_robots_holding_torques_are_the_derivative_of_its_weight(klipper_robot):
+    """At rest the motors hold the weight: tau_k = m g dz/ds_k, z Klipper's height of the
+    effector and s_k its arm angles (positive up), from Klipper's own forward kinematics
+    re-derived in test_firmware (no deltalib frame code)."""
+    from test_firmware import EXAMPLE_CFG, klipper_fk, klipper_ik
+
+    at = np.array([25.0, 15.0, 95.0])
+    out = run_json("--robot", klipper_robot, "--masses", "platform_kg=1.5", "--static",
+                   "--at", ",".join(map(str, at)))
+    assert np.allclose(out["point"], at, rtol=0, atol=1e-12)
+    s = klipper_ik(EXAMPLE_CFG, at)
+    h = 1e-6
+    dz = [(klipper_fk(EXAMPLE_CFG, s + h * e)[2] - klipper_fk(EXAMPLE_CFG, s - h * e)[2]) / (2 * h)
+          for e in np.eye(3)]
+    expected = 1.5 * 9.80665 * np.array(dz) * 1e-3       # mm/rad -> m/rad
+    assert np.allclose(out["torque_Nm"], expected, rtol=1e-6)
+    assert all(t > 0 for t in out["torque_Nm"])          # the arms are held up: positive in Klipper's sense
+
+
+def test_a_klipper_robots_box_is_along_its_own_axes(klipper_robot):
+    from deltalib.robotfile import load_machine
+
+    robot = load_machine(klipper_robot).robot
+    out = run_json("--robot", klipper_robot, "--motor", KLIPPER_MOTOR, "--masses", KLIPPER_MASSES,
+                   "--box", "100,60,40", "--center", "0,0,120", "--grid", "3,3,2", "--samples", "200")
+    # the stroke along Klipper's x fits its 100 mm, not the 60 mm along y
+    assert out["scale"] == pytest.approx(0.1 / 0.305, rel=1e-12)
+    motor = Motor(max_torque_Nm=1.5, max_speed_rpm=3000, inertia_kgm2=1e-5, gear=5)
+    dyn = Dynamics(robot, Masses(platform_kg=0.2, payload_kg=0.1, arm_kg=0.1, rod_kg=0.02), motor)
+    s = 0.1 / 0.305
+    centres = placements([60, 100, 40], _klipper_to_thesis([0, 0, 120]), 1e-3, scale=s, direction_deg=90,
+                         grid=(3, 3, 2))
+    prof = CycleProfile(dyn, [Cycle(c, 1e-3, scale=s, direction_deg=90) for c in centres], samples=200)
+    best = prof.min_cycle_time(motor)
+    assert out["placements"] == len(centres) == 6
+    assert out["min_cycle_time_s"] == pytest.approx(best.seconds, rel=1e-12)
+    assert np.allclose(_klipper_to_thesis(out["worst_center"]), centres[best.placement], atol=1e-9)
+    # every placement's centre lies in the box Klipper's user typed
+    w = np.array(out["worst_center"])
+    assert np.all(np.abs(w - [0, 0, 120]) <= np.array([50, 30, 20]) + 1e-9)
+    # the same robot named by its preset gives the same answer
+    again = run_json("--preset", "klipper-example", "--motor", KLIPPER_MOTOR, "--masses", KLIPPER_MASSES,
+                     "--box", "100,60,40", "--center", "0,0,120", "--grid", "3,3,2", "--samples", "200")
+    assert again["min_cycle_time_s"] == pytest.approx(out["min_cycle_time_s"], rel=1e-12)
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--at", "0,0,300"], "the cycle about (0, 0, 300) cannot be run: it reaches (-152.5, 0, 307.5"),
+    (["--box", "100,60,40", "--center", "0,0,120", "--scale", "1"], "does not fit in the box 100, 60, 40"),
+])
+def test_a_klipper_robots_refusals_speak_its_frame(klipper_robot, args, words):
+    p = run_cli("cycle", "--robot", klipper_robot, "--motor", KLIPPER_MOTOR, "--masses", KLIPPER_MASSES, *args)
+    assert p.returncode == 2 and p.stdout == "" and len(p.stderr.splitlines()) == 1
+    assert words in p.stderr, p.stderr

@@ -2,22 +2,29 @@
 holding torques at rest (:mod:`deltalib.dynamics`, :mod:`deltalib.motion`).
 
 Positions are in the robot's length unit (a robot file's ``unit``, or ``--unit`` with
-``--a --b --R --r``), in the thesis frame (z down); every physical quantity is SI
-whatever that unit: masses in kg, inertias in kg m^2, torques in N m, times in s, speeds
-in rpm.  Torques and speeds are at the motor shafts (through ``gear``).
+``--a --b --R --r``), in the robot's frame: the thesis frame (z down) for a drawing, a
+firmware's frame (Klipper, Smoothieware: z up) for a robot file or a preset that states
+one (:mod:`deltalib.frames`, :func:`~deltalib.cli.common.machine_io`): ``--at``,
+``--center``, ``--box``, ``--grid`` and ``--direction-deg`` are typed in it, points are
+printed in it, and the per-motor lists are in its actuators' order (signed torques in
+its sense of the arm angles).  Every physical quantity is SI whatever the length unit:
+masses in kg, inertias in kg m^2, torques in N m, times in s, speeds in rpm.  Torques and
+speeds are at the motor shafts (through ``gear``).
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .. import budget
 from ..dynamics import Dynamics, Masses, Motor
 from ..errors import InputError
 from ..motion import (DEFAULT_LAW, DEFAULT_SAMPLES, LAWS, Cycle, CycleProfile, cycle_scale,
                       placements)
-from .common import (CLIError, _fmt, add_geometry, int_triple, number, positive_triple, robot_of,
-                     triple)
+from .common import (CLIError, _fmt, add_geometry, int_triple, machine_io, number, positive_triple,
+                     robot_of, triple)
 
 __all__ = ["register", "cmd_cycle", "parse_pairs", "MOTOR_KEYS", "MASS_KEYS"]
 
@@ -87,34 +94,49 @@ def _motor(args) -> Motor:
 
 def _dynamics(args, static: bool):
     robot = robot_of(args)
-    if args.robot is None and args.unit is None:
+    if args.robot is None and args.preset is None and args.unit is None:
         raise CLIError("--unit mm|cm|m is required with --a --b --R --r: the dynamics is in SI units")
     if args.robot is not None and robot.unit is None and args.unit is None:
         raise CLIError(f"the robot file {args.robot} states no unit: add unit = \"mm\" (or cm, m) to it, or give --unit")
     return Dynamics(robot, _masses(args, static), _motor(args), unit=args.unit), robot
 
 
-def _static(args, dyn: Dynamics, robot):
+def _static(args, dyn: Dynamics, robot, io):
     for opt, v in (("--box", args.box), ("--cycle-time", args.cycle_time), ("--grid", args.grid),
                    ("--center", args.center), ("--scale", args.scale)):
         if v is not None:
             raise CLIError(f"--static gives the holding torques at one point (--at): {opt} does not apply")
-    P = robot.home if args.at is None else args.at
+    P = robot.home if args.at is None else io.point(args.at)
+    shown = io.point_out(P)
     arm = dyn.static_torques(P)
     motor = arm / dyn.motor.gear
-    out = {"point": [float(v) for v in P], "unit": dyn.unit, "torque_Nm": [float(v) for v in motor],
-           "arm_torque_Nm": [float(v) for v in arm], "gear": dyn.motor.gear, "moving_kg": dyn.moving_kg}
-    lines = [f"holding torques at rest at {', '.join(_fmt(v) for v in P)} ({dyn.unit}; z down)",
+    # torques are conjugate to the arm angles: the robot's order and sense, as its angles
+    motor_out, arm_out = io.theta_out(motor), io.theta_out(arm)
+    out = {"point": [float(v) for v in shown], "unit": dyn.unit, "torque_Nm": [float(v) for v in motor_out],
+           "arm_torque_Nm": [float(v) for v in arm_out], "gear": dyn.motor.gear, "moving_kg": dyn.moving_kg}
+    frame = "z down" if io.thesis else io.frame.describe()
+    lines = [f"holding torques at rest at {', '.join(_fmt(v) for v in shown)} ({dyn.unit}; {frame})",
              f"{'motor':<8} {'torque_Nm':>12} {'arm_torque_Nm':>14}"]
     for i in range(3):
-        lines.append(f"{i + 1:<8} {motor[i]:12.6g} {arm[i]:14.6g}")
-    lines.append("negative: the motor turns its arm up (against the weight); at the motor shaft "
-                 f"through gear = {dyn.motor.gear:g}")
+        lines.append(f"{_motor_name(io, i):<8} {motor_out[i]:12.6g} {arm_out[i]:14.6g}")
+    sense = ("the motor turns its arm up (against the weight)" if io.thesis or io.frame.angle_sign > 0
+             else "the motor turns its arm down")
+    lines.append(f"negative: {sense}; at the motor shaft through gear = {dyn.motor.gear:g}")
     if dyn.motor.max_torque_Nm is not None:
         worst = float(max(abs(motor)))
         lines.append(f"largest holding torque {worst:.6g} N m of max_torque_Nm = {dyn.motor.max_torque_Nm:g}")
         out["holds"] = worst < dyn.motor.max_torque_Nm
     return out, "\n".join(lines)
+
+
+def _motor_name(io, i: int) -> str:
+    """The name of the robot's i-th actuator (its own order): 1, 2, 3 or a, b, c, ..."""
+    return str(i + 1) if io.thesis else io.frame.actuators[i]
+
+
+def _per_motor(io, values) -> list:
+    """Per-leg magnitudes (thesis legs) in the robot's actuators' order."""
+    return [float(v) for v in (values if io.thesis else io.frame.actuators_from_legs(list(values)))]
 
 
 def cmd_cycle(args):
@@ -127,59 +149,74 @@ def cmd_cycle(args):
     if args.box is None and (args.center is not None or args.grid is not None):
         raise CLIError("--center and --grid go with --box, not with --at")
     dyn, robot = _dynamics(args, args.static)
+    io = machine_io(args)  # points, boxes and directions typed in the robot's frame
     if args.static:
-        return _static(args, dyn, robot)
+        return _static(args, dyn, robot, io)
     motor = dyn.motor
     if args.cycle_time is None and not motor.limited:
         raise CLIError("give --cycle-time S, or motor limits (--motor max_torque_Nm=..,max_speed_rpm=..) "
                        "for the shortest cycle time")
     unit_m = dyn.scale
+    # the stroke's direction: the robot's xy axes are the thesis's turned by quarter turns
+    direction = args.direction_deg if io.thesis else args.direction_deg + 90.0 * io.frame.quarter_turns
+    box = io.axes(args.box)
     if args.box is not None:
-        center = robot.home if args.center is None else args.center
-        scale = cycle_scale(args.box, unit_m, args.direction_deg) if args.scale is None else args.scale
-        grid = (5, 5, 3) if args.grid is None else tuple(args.grid)
-        centres = placements(args.box, center, unit_m, scale=scale, direction_deg=args.direction_deg,
-                             grid=grid)
+        center = robot.home if args.center is None else io.point(args.center)
+        scale = cycle_scale(box, unit_m, direction) if args.scale is None else args.scale
+        grid = (5, 5, 3) if args.grid is None else tuple(io.axes(args.grid))
+        try:
+            centres = placements(box, center, unit_m, scale=scale, direction_deg=direction, grid=grid)
+        except InputError as exc:
+            raise InputError(io.text(str(exc)) if io.thesis else
+                             str(exc).replace(f"box {', '.join(f'{v:g}' for v in box)}",
+                                              f"box {', '.join(f'{v:g}' for v in args.box)}")) from None
     else:
         scale = 1.0 if args.scale is None else args.scale
-        centres = [robot.home if args.at is None else args.at]
+        centres = [robot.home if args.at is None else io.point(args.at)]
     n = len(centres) * args.samples
     if n > MAX_CYCLE_POINTS:
         raise CLIError(f"{len(centres)} placements of {args.samples} instants ({n:,}) is more than "
                        f"{MAX_CYCLE_POINTS:,}: use a coarser --grid or fewer --samples")
     budget.check_grid("the cycle's torques", n, BYTES_PER_INSTANT, unit="samples")
-    cycles = [Cycle(c, unit_m, scale=scale, direction_deg=args.direction_deg, law=args.law) for c in centres]
-    prof = CycleProfile(dyn, cycles, samples=args.samples)
+    cycles = [Cycle(c, unit_m, scale=scale, direction_deg=direction, law=args.law) for c in centres]
+    prof = CycleProfile(dyn, cycles, samples=args.samples, show_point=None if io.thesis else io.point_out)
     out = {"unit": dyn.unit, "law": args.law, "scale": scale, "lift_mm": 1000 * cycles[0].lift_m,
            "stroke_mm": 1000 * cycles[0].stroke_m, "direction_deg": args.direction_deg,
            "samples": args.samples, "placements": len(cycles), "gear": motor.gear,
-           "moving_kg": dyn.moving_kg, "inertia_kgm2": [float(v) for v in dyn.inertia]}
+           "moving_kg": dyn.moving_kg, "inertia_kgm2": _per_motor(io, dyn.inertia)}
     lines = []
     best = None
     if motor.limited:
         best = prof.min_cycle_time(motor)
-        out.update(min_cycle_time_s=best.seconds, limited_by=best.limited_by, limiting_motor=best.motor,
-                   worst_center=[float(v) for v in cycles[best.placement].center])
+        limiting = best.motor if io.thesis else io.frame.order[best.motor - 1] + 1  # the robot's own
+        out.update(min_cycle_time_s=best.seconds, limited_by=best.limited_by, limiting_motor=limiting,
+                   worst_center=[float(v) for v in io.point_out(np.asarray(cycles[best.placement].center))])
+        if not io.thesis:
+            out["limiting_actuator"] = io.frame.actuators[limiting - 1]
     T = best.seconds if args.cycle_time is None else args.cycle_time
     if best is not None and T < best.seconds * (1.0 - 1e-12):
         raise InputError(f"--cycle-time {T:g} s is shorter than the motors allow: the shortest is "
-                         f"{best.seconds:.6g} s, set by the {best.limited_by} of motor {best.motor}")
+                         f"{best.seconds:.6g} s, set by the {best.limited_by} of motor "
+                         f"{_motor_name(io, out['limiting_motor'] - 1)}")
     loads = prof.loads(T)
     out.update(loads.as_dict())
-    where = (f"at {', '.join(_fmt(v) for v in cycles[0].center)}" if args.box is None else
+    for key in ("peak_torque_Nm", "rms_torque_Nm", "peak_speed_rpm", "peak_arm_torque_Nm"):
+        out[key] = _per_motor(io, out[key])
+    shown_at = io.point_out(np.asarray(cycles[0].center))
+    where = (f"at {', '.join(_fmt(v) for v in shown_at)}" if args.box is None else
              f"over {len(cycles)} placements in the box {'x'.join(f'{v:g}' for v in args.box)}")
     lines.append(f"cycle: {out['lift_mm']:.4g} mm up, {out['stroke_mm']:.4g} mm across, down and back "
                  f"(scale {scale:.6g}; {LAWS[args.law].description}; rest at each corner) {where}")
     if best is not None:
         lines.append(f"shortest cycle time: {best.seconds:.6g} s ({60 / best.seconds:.4g} picks per minute), "
-                     f"set by the {best.limited_by} of motor {best.motor}"
+                     f"set by the {best.limited_by} of motor {_motor_name(io, out['limiting_motor'] - 1)}"
                      + ("" if args.box is None else
-                        f" at the cycle about {', '.join(_fmt(v) for v in cycles[best.placement].center)}"))
+                        f" at the cycle about {', '.join(_fmt(v) for v in out['worst_center'])}"))
     lines.append(f"at a cycle time of {T:.6g} s (motor shafts, gear {motor.gear:g}):")
     lines.append(f"{'motor':<8} {'peak_torque_Nm':>15} {'rms_torque_Nm':>14} {'peak_speed_rpm':>15}")
     for i in range(3):
-        lines.append(f"{i + 1:<8} {loads.peak_torque_Nm[i]:15.6g} {loads.rms_torque_Nm[i]:14.6g} "
-                     f"{loads.peak_speed_rpm[i]:15.6g}")
+        lines.append(f"{_motor_name(io, i):<8} {out['peak_torque_Nm'][i]:15.6g} {out['rms_torque_Nm'][i]:14.6g} "
+                     f"{out['peak_speed_rpm'][i]:15.6g}")
     return out, "\n".join(lines)
 
 
