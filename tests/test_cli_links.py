@@ -68,3 +68,21 @@ def test_bad_link_input_is_one_line_and_status_2(args, words):
     assert p.returncode == 2 and p.stdout == "" and "Traceback" not in p.stderr
     lines = p.stderr.splitlines()
     assert len(lines) == 1 and words in lines[0], p.stderr
+
+
+def test_a_klipper_robots_matrices_are_along_its_own_axes():
+    """--preset needs no --unit, and the stiffness matrices of a robot in Klipper's frame
+    are along Klipper's axes: X = -y, Y = x, Z = -z (deltalib.frames' notes) for a
+    displacement, so K_klipper[i, j] = sum R[a, i] R[b, j] K_thesis[a, b] with R below."""
+    from deltalib.presets import preset
+
+    robot = preset("klipper-example").machine().robot
+    at = np.array([20.0, 10.0, 100.0])
+    out = run_json("--preset", "klipper-example", "--point", "20,10,100", "--k", "2e4", "--link", ARM)
+    P = np.array([-at[1], at[0], 412.9 - at[2]])
+    ref = compare_stiffness(robot, P, Links(tube(0.04, 0.034, 68.9e9, 26e9)), k=2e4, unit="mm")
+    R = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])   # thesis = R klipper
+    for key, K in (("K_without_links_N_per_mm", ref.without), ("K_with_links_N_per_mm", ref.with_links)):
+        assert np.allclose(out[key], R.T @ np.asarray(K) @ R, rtol=1e-12, atol=1e-12 * np.abs(K).max())
+    assert not np.allclose(out["K_with_links_N_per_mm"], ref.with_links)   # the frames differ here
+    assert out["stiffness_with_links_N_per_mm"] == pytest.approx(float(ref.min_with), rel=1e-12)

@@ -235,9 +235,9 @@ def register(command) -> None:
                    "optional rod_split (share at the elbow, default 0.5), arm_com (fraction of a, default "
                    "0.5), arm_inertia_kgm2 (default arm_kg a^2/3), elbow_kg, rods_per_leg (default 2)")
     where = p.add_mutually_exclusive_group()
-    where.add_argument("--at", type=triple, metavar="X,Y,Z", help="the cycle's centre (default: home)")
+    where.add_argument("--at", type=triple, metavar="X,Y,Z", help="the cycle's centre, in the robot's frame (default: home)")
     where.add_argument("--box", type=positive_triple, metavar="LX,LY,LZ",
-                       help="W_P: the cycle anywhere in this box (the worst placement counts)")
+                       help="W_P: the cycle anywhere in this box, edges along the robot's axes (the worst placement counts)")
     p.add_argument("--center", type=triple, metavar="X,Y,Z", help="box centre (default: home)")
     p.add_argument("--grid", type=int_triple, metavar="NX,NY,NZ",
                    help="placements of the cycle's centre in the box (default 5,5,3; an axis the cycle fills has one)")
@@ -248,7 +248,7 @@ def register(command) -> None:
     p.add_argument("--scale", type=number, metavar="S",
                    help="scale of the cycle (default 1 at a point; with --box the largest up to 1 that fits)")
     p.add_argument("--direction-deg", type=number, default=0.0, metavar="D",
-                   help="direction of the 305 mm stroke in the xy plane, degrees from x (default 0)")
+                   help="direction of the 305 mm stroke in the robot's xy plane, degrees from its x axis (default 0)")
     p.add_argument("--samples", type=int, default=DEFAULT_SAMPLES, metavar="N",
                    help=f"instants per cycle (default {DEFAULT_SAMPLES})")
     p.add_argument("--static", action="store_true",

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..dynamics import metres_per_unit
 from ..links import DEFAULT_SPACING, Links, compare_stiffness, parse_section
-from .common import CLIError, _fmt, number
+from .common import CLIError, _fmt, machine_io, number
 
 __all__ = ["add_link_options", "link_report"]
 
@@ -32,6 +32,17 @@ def add_link_options(p) -> None:
                    help="length unit of --a --b --R --r and --point (a robot file states its own)")
 
 
+def _in_frame(args, K) -> np.ndarray:
+    """A stiffness matrix (thesis axes) along the robot's axes: R K R^T, R the rotation
+    (with z flipped) of :meth:`deltalib.frames.Frame.vector_from_thesis`."""
+    frame = machine_io(args).frame
+    K = np.asarray(K, float)
+    if frame.is_thesis:
+        return K
+    R = frame.vector_from_thesis(np.eye(3)).T
+    return R @ K @ R.T
+
+
 def link_report(args, model, robot, point):
     """``(out, lines)`` of the links' part of the report, or ``({}, [])`` without --link."""
     if args.link is None:
@@ -41,7 +52,7 @@ def link_report(args, model, robot, point):
         return {}, []
     if args.k is None:
         raise CLIError("--link needs the actuators' stiffness --k in N m/rad (the default 1 is a unit value)")
-    if args.robot is None and args.unit is None:
+    if args.robot is None and getattr(args, "preset", None) is None and args.unit is None:
         raise CLIError("--link needs the length unit: --unit mm|cm|m with --a --b --R --r")
     if args.robot is not None and robot.unit is None and args.unit is None:
         raise CLIError(f"the robot file {args.robot} states no unit: add unit = \"mm\" (or cm, m) to it, or give --unit")
@@ -58,8 +69,8 @@ def link_report(args, model, robot, point):
     out = {"stiffness_without_links_N_per_mm": float(res.min_without),
            "stiffness_with_links_N_per_mm": float(res.min_with),
            "links_share": float(res.ratio),
-           "K_without_links_N_per_mm": np.asarray(res.without).tolist(),
-           "K_with_links_N_per_mm": np.asarray(res.with_links).tolist(),
+           "K_without_links_N_per_mm": _in_frame(args, res.without).tolist(),
+           "K_with_links_N_per_mm": _in_frame(args, res.with_links).tolist(),
            "link": arm.describe(), "rods": "rigid" if rods is None else rods.describe(),
            "rod_spacing_m": spacing}
     lines = [f"stiffness in the weakest direction (k = {_fmt(args.k)} N m/rad): "
