@@ -48,6 +48,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import interrupt
 from . import kinematics as _kinematics
 from .dynamics import Dynamics, Masses, Motor, metres_per_unit
 from .errors import DeltaError, InputError
@@ -65,6 +66,9 @@ __all__ = [
 #: a fifth to a third of their arm).
 DEFAULT_SPACING = 0.25
 SECTION_KINDS = ("tube", "rect", "solid")
+#: Points per pass of :func:`lowest_frequency` (a map is evaluated in chunks; Ctrl-C is
+#: acted on between two).
+FREQUENCY_CHUNK = 1 << 15
 
 
 def _positive(name: str, value, *, zero: bool = False) -> float:
@@ -352,8 +356,14 @@ def lowest_frequency(model, points, masses: Masses, *, k: float, unit: str | Non
     """The lowest natural frequency f = sqrt(lambda_min(M^-1 K)) / (2 pi) at ``points``
     (...,), Hz: K with the links (``links``) or the actuators' alone, M the moving mass
     (``arms``: also the arms and the motors of ``motor`` seen at the platform)."""
-    K = (lumped_stiffness(model, points, k=k, unit=unit) if links is None
-         else link_stiffness(model, points, links, k=k, unit=unit))
+    P = as_points(points)
     dyn = Dynamics(model, masses, motor, unit=unit)
-    M = dyn.cartesian_mass_matrix(points, arms=arms)
-    return natural_frequencies(K, M)[..., 0]
+    flat = P.reshape(-1, 3)
+    out = np.empty(len(flat))
+    for i in range(0, len(flat), FREQUENCY_CHUNK):  # a map: chunks, a safe point before each
+        interrupt.check()
+        pts = flat[i:i + FREQUENCY_CHUNK]
+        K = (lumped_stiffness(model, pts, k=k, unit=unit) if links is None
+             else link_stiffness(model, pts, links, k=k, unit=unit))
+        out[i:i + FREQUENCY_CHUNK] = natural_frequencies(K, dyn.cartesian_mass_matrix(pts, arms=arms))[..., 0]
+    return out.reshape(P.shape[:-1])

@@ -41,6 +41,7 @@ from typing import Callable, NamedTuple
 
 import numpy as np
 
+from . import interrupt
 from . import kinematics as _kinematics
 from .dynamics import RPM, Dynamics, Motor
 from .errors import DeltaError, InputError
@@ -57,6 +58,9 @@ STANDARD_LIFT_M = 0.025
 STANDARD_STROKE_M = 0.305
 #: Instants per cycle by default.
 DEFAULT_SAMPLES = 600
+#: Instants (placements times samples) per pass of the dynamic model in
+#: :class:`CycleProfile`; Ctrl-C is acted on between two passes.
+CHUNK_SAMPLES = 1 << 16
 
 
 @dataclass(frozen=True)
@@ -327,21 +331,31 @@ class CycleProfile:
             v = np.stack([s.velocity for s in shots])
             acc = np.stack([s.acceleration for s in shots])
             t = shots[0].t
+        # the placements in chunks of about CHUNK_SAMPLES instants, with a safe point for
+        # Ctrl-C before each (deltalib.interrupt): a box of many placements is a long pass
+        per = max(1, CHUNK_SAMPLES // P.shape[1])
+        inertial, gravity, speed = (np.empty(P.shape) for _ in range(3))
+        k0 = 0
         try:
-            jm, parts = dynamics.motion_and_torques(P, v, acc)
-            speed = jm.theta_dot
+            for k0 in range(0, P.shape[0], per):
+                interrupt.check()
+                sl = slice(k0, k0 + per)
+                jm, parts = dynamics.motion_and_torques(P[sl], v[sl], acc[sl])
+                inertial[sl], gravity[sl], speed[sl] = parts.inertial, parts.gravity, jm.theta_dot
         except DeltaError as exc:
-            k = int(exc.index[0]) if getattr(exc, "index", None) else 0
+            index = None if not getattr(exc, "index", None) else (int(exc.index[0]) + k0,
+                                                                   *(int(i) for i in exc.index[1:]))
+            k = index[0] if index else 0
             where = self._where(k)
-            if show_point is not None and getattr(exc, "index", None):
+            if show_point is not None and index:
                 # the kinematics names the point in the thesis frame: show it as the user's
-                bad = np.asarray(self._show(P[tuple(int(i) for i in exc.index)]), float)
+                bad = np.asarray(self._show(P[index]), float)
                 why = "outside the workspace" if "outside" in str(exc) else "at or near a singularity"
                 raise InputError(f"the cycle about ({where}) cannot be run: it reaches "
                                  f"({', '.join(f'{x:.6g}' for x in bad)}), {why}") from None
             raise InputError(f"the cycle about ({where}) cannot be run: {exc}") from None
         self.t = t
-        self.points, self.inertial, self.gravity, self.speed = P, parts.inertial, parts.gravity, speed
+        self.points, self.inertial, self.gravity, self.speed = P, inertial, gravity, speed
         self.gear = dynamics.motor.gear
 
     def _where(self, k: int) -> str:
@@ -415,11 +429,13 @@ class CycleProfile:
             moving = D > 0.0
             lo = hi * 1e-3
             for _ in range(60):  # lower bounds where the limit is exceeded
+                interrupt.check()  # a safe point at each step (a box's profile is large)
                 ok = self._torque_ok(np.where(moving, lo, 1.0), limit) & moving
                 if not ok.any():
                     break
                 lo = np.where(ok, lo * 1e-3, lo)
             for _ in range(200):
+                interrupt.check()  # a safe point at each bisection step
                 mid = np.sqrt(lo * hi)
                 ok = self._torque_ok(np.where(moving, mid, 1.0), limit)
                 hi = np.where(moving & ok, mid, hi)
@@ -459,8 +475,12 @@ def cycle_time_map(dynamics: Dynamics, centres, motor: Motor | None = None, *, s
     shape = Cycle(flat[0], dynamics.scale, scale=scale, direction_deg=direction_deg, law=law)
     path = shape.sample(samples).points - np.asarray(shape.center)
     P = flat[:, None, :] + path[None, :, :]
-    _, valid = _kinematics.jacobian(dynamics.model, P, invalid="nan")
-    runnable = np.all(valid, axis=1)
+    runnable = np.empty(len(flat), dtype=bool)
+    per = max(1, CHUNK_SAMPLES // P.shape[1])
+    for k0 in range(0, len(flat), per):  # in chunks, with a safe point for Ctrl-C before each
+        interrupt.check()
+        _, valid = _kinematics.jacobian(dynamics.model, P[k0:k0 + per], invalid="nan")
+        runnable[k0:k0 + per] = np.all(valid, axis=1)
     out = np.full(len(flat), np.nan)
     if runnable.any():
         cycles = [Cycle(c, dynamics.scale, scale=scale, direction_deg=direction_deg, law=law)
