@@ -291,8 +291,9 @@ def test_example_file_is_the_default():
 
 def test_buildable_example_is_the_case_study_with_chapter_6s_margins():
     cfg = load_config("examples/buildable.toml")
-    assert cfg == DesignConfig().replace(min_type1=0.1, min_type2=0.3)
-    assert cfg.limits.theta1_range_deg is None and cfg.limits.passive_cone_deg is None
+    # the thresholds come from chapter 12's motors (tests/test_machine.py recomputes them)
+    assert cfg == DesignConfig().replace(min_type1=0.144, min_type2=0.362, passive_cone_deg=40.0)
+    assert cfg.limits.theta1_range_deg is None and cfg.limits.passive_cone_deg == 40.0
 
 
 @pytest.mark.parametrize("data, pattern", [

@@ -251,3 +251,47 @@ def test_level1_with_cycle_time_runs_end_to_end():
     for i in range(len(ct)):
         for j in range(len(ct)):
             assert not (kw[i] < kw[j] and ct[i] < ct[j])
+
+
+# ------------------------------------------------------------------ examples/buildable.toml
+def test_buildable_example_states_its_thresholds_from_the_motor_example():
+    """The margins of examples/buildable.toml from chapter 12's example machine: the speed
+    limit's type I threshold n V / (a omega_max), the platform's type II share
+    1.5 m (A + g) a / (n tau_max), each rounded up to three decimals, and the ball joints'
+    cone over W_P for G*, all recomputed here from the example's data."""
+    import tomllib
+    from pathlib import Path
+
+    from deltalib.config import load_config
+    from deltalib.dynamics import GRAVITY, RPM
+    from deltalib.usable import box_usable, passive_angles
+    from deltalib.workspace import box_grid
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "buildable.toml"
+    text = path.read_text()
+    ws = tomllib.loads(text)["workspace"]
+    rho, a_m = 2700.0, G_STAR.a / 100
+    arm_per_m = rho * math.pi / 4 * (0.040**2 - 0.034**2)
+    rod_per_m = rho * math.pi / 4 * (0.012**2 - 0.010**2)
+    gear, V, A, tau_max, omega = 10.0, 3.0, 15.0, 3.8, 5000 * 2 * math.pi / 60
+    t1 = gear * V / (a_m * omega)
+    m_task = 0.4 + 0.3 + 3 * 2 * rod_per_m * G_STAR.b / 100 * 0.5     # the rods' half at P
+    t2 = 1.5 * m_task * (A + 9.80665) * a_m / (gear * tau_max)
+    assert ws["min_type1"] == math.ceil(t1 * 1000) / 1000 and f"{t1:.4f}" in text
+    assert f"{math.degrees(math.acos(t1)):.1f} degrees" in text
+    assert ws["min_type2"] == math.ceil(t2 * 1000) / 1000 and f"{t2:.4f}" in text
+    # the same numbers as the library's (chapter 12 computes them so)
+    m = machine(masses__arm_kg_per_m=arm_per_m, masses__rod_kg_per_m=rod_per_m)
+    dyn = m.dynamics(G_STAR)
+    assert math.isclose(dyn.moving_kg - 0.5 + 0.3, m_task, rel_tol=1e-12)
+    assert math.isclose(m.motor.gear * V / (a_m * m.motor.max_speed_rpm * RPM), t1, rel_tol=1e-12)
+    assert GRAVITY == 9.80665
+    # the cone: the largest ball-joint angle over the grid of W_P, and its limit above it
+    P = box_grid(ws["box"], G_STAR.home, ws["grid"]).reshape(-1, 3)
+    cone = float(passive_angles(G_STAR, P).max())
+    assert f"reach {cone:.1f}" not in text and f"up to {cone:.1f} degrees" in text
+    assert cone == pytest.approx(34.8, abs=0.05) and ws["passive_cone_deg"] > cone
+    assert f"arm_kg_per_m = {arm_per_m:.4f}" in text and f"rod_kg_per_m = {rod_per_m:.4f}" in text
+    # G* keeps every margin and the cone over the coarse grid, so the example admits it
+    cfg = load_config(path)
+    assert box_usable(G_STAR, cfg.box, None, n=(11, 11, 9), limits=cfg.limits).usable
