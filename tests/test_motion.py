@@ -190,3 +190,37 @@ def test_the_cycle_time_map_is_each_cycles_own_and_blank_outside_w():
     for c, t in zip(centres[:2], T[:2]):
         one = CycleProfile(d, Cycle(c, 0.01), samples=120).min_cycle_time(MOTOR)
         assert math.isclose(t, one.seconds, rel_tol=1e-10)
+
+
+def test_a_cycle_over_a_box_and_a_frequency_map_reach_safe_points(monkeypatch):
+    """Ctrl-C is acted on at deltalib.interrupt.check(): the cycle's profile calls it
+    between its chunks of instants, the bisection at every step, the cycle-time map and
+    the frequency map between their chunks, so a long `cycle --box` ends cleanly."""
+    from deltalib import interrupt, links, motion
+    from deltalib.dynamics import Dynamics, Masses, Motor
+    from deltalib.links import lowest_frequency
+
+    calls = []
+    monkeypatch.setattr(interrupt, "check", lambda: calls.append(1))
+    monkeypatch.setattr(motion, "CHUNK_SAMPLES", 1000)
+    monkeypatch.setattr(links, "FREQUENCY_CHUNK", 100)
+    g = Geometry(a=39.9863, b=79.9235, R=10.0166, r=9.9834)
+    motor = Motor(max_torque_Nm=3.0, max_speed_rpm=3000, inertia_kgm2=1e-4, gear=10)
+    dyn = Dynamics(g, Masses(platform_kg=0.5, payload_kg=0.5, arm_kg=0.6, rod_kg=0.05), motor, unit="cm")
+    centres = motion.placements([40, 40, 30], g.home, 0.01, scale=1.0, grid=(3, 3, 2))
+    cycles = [motion.Cycle(c, 0.01) for c in centres]
+    prof = motion.CycleProfile(dyn, cycles, samples=200)
+    assert len(calls) == math.ceil(len(cycles) / 5)          # 5 placements of 200 a chunk
+    n = len(calls)
+    T = prof.min_cycle_time(motor).seconds
+    assert len(calls) - n >= 30                               # one per bisection step
+    # chunks change nothing: the same profile in one pass
+    monkeypatch.setattr(motion, "CHUNK_SAMPLES", 1 << 20)
+    whole = motion.CycleProfile(dyn, cycles, samples=200)
+    assert np.array_equal(whole.inertial, prof.inertial) and whole.min_cycle_time(motor).seconds == T
+    n = len(calls)
+    P = g.home + np.random.default_rng(0).uniform(-10, 10, (450, 3))
+    f = lowest_frequency(g, P, dyn.masses, k=2e4, unit="cm")
+    assert len(calls) - n == 5
+    monkeypatch.setattr(links, "FREQUENCY_CHUNK", 1 << 15)
+    assert np.allclose(lowest_frequency(g, P, dyn.masses, k=2e4, unit="cm"), f, rtol=1e-14)
