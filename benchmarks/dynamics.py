@@ -32,7 +32,7 @@ from deltalib import casestudy
 from deltalib.dynamics import Dynamics, Masses, Motor, Task
 from deltalib.geometry import Geometry
 from deltalib.links import Links, link_stiffness, tube
-from deltalib.machine import box_served, cycle_time, demand_margin, f_min, machine_from_tables
+from deltalib.machine import SERVED_GRID, box_served, cycle_time, demand_margin, f_min, machine_from_tables
 from deltalib.motion import Cycle, CycleProfile, placements
 from deltalib.objectives import GridPoints
 from deltalib.workspace import box_axes, grid_of_axes
@@ -89,7 +89,7 @@ def main(argv=None) -> int:
     out["member_check_s"] = time.perf_counter() - t0
     points = GridPoints(*box_axes(casestudy.BOX, g.home, casestudy.GRID))
     worst = type(machine)(**{**machine.__dict__, "cycle_at": "worst"})
-    coarse = grid_of_axes(*box_axes(casestudy.BOX, g.home, (5, 5, 4))).reshape(-1, 3)
+    coarse = grid_of_axes(*box_axes(casestudy.BOX, g.home, SERVED_GRID)).reshape(-1, 3)  # Level 1's
     out["cycle_time_center_s"] = best_of(lambda: cycle_time(g, points, machine), args.repeat)
     out["cycle_time_worst_s"] = best_of(lambda: cycle_time(g, points, worst), args.repeat)
     out["f_min_s"] = best_of(lambda: f_min(g, points, machine), args.repeat)
@@ -111,7 +111,7 @@ def main(argv=None) -> int:
     print(f"members' check over the 256,000-point grid: {out['member_check_s']:.2f} s a member "
           f"(G* served: {served.served}, worst demand {served.worst:.3f} of the limits)")
     for key, label in (("cycle_time_center_s", "cycle_time, center"), ("cycle_time_worst_s", "cycle_time, worst"),
-                       ("f_min_s", "f_min"), ("demand_constraint_s", "demand constraint (5 x 5 x 4)")):
+                       ("f_min_s", "f_min"), ("demand_constraint_s", f"served constraint ({' x '.join(map(str, SERVED_GRID))})")):
         print(f"{label:<32} {1e3 * out[key]:8.2f} ms an evaluation, "
               f"{LEVEL1_EVALUATIONS * out[key]:6.1f} s over a thesis-size Level 1 ({LEVEL1_EVALUATIONS:,} evaluations)")
     print(f"deltalib cycle --box 40,40,30 (75 placements x 600 instants, bisection): {out['cycle_box_s']:.3f} s")

@@ -82,14 +82,14 @@ def constraint_names(config: DesignConfig) -> tuple:
 
 def served_margin(geometry: Geometry, config: DesignConfig, n=None) -> float:
     """The "served" constraint value (feasible when <= 0) over an ``n`` grid of W_P
-    (default :data:`deltalib.usable.COARSE_GRID`): the largest demand of the config's
+    (default :data:`deltalib.machine.SERVED_GRID`, 5 x 5 x 4): the largest demand of the config's
     ``[task]`` over the ``[motor]``'s limit at any grid point, minus 1
     (:func:`deltalib.machine.demand_margin`; +1 when a point is unreachable or
     singular).  The design itself holds the same test over the full grid."""
-    from .machine import demand_margin
+    from .machine import SERVED_GRID, demand_margin
 
     center = geometry.home if config.center is None else np.asarray(config.center, float)
-    pts = box_grid(config.box, center, COARSE_GRID if n is None else n).reshape(-1, 3)
+    pts = box_grid(config.box, center, SERVED_GRID if n is None else n).reshape(-1, 3)
     return demand_margin(geometry, config.machine, pts)
 
 

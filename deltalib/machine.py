@@ -52,7 +52,7 @@ from .motion import LAWS, Cycle, CycleProfile, cycle_scale, placements
 from .workspace import box_axes, grid_slabs
 
 __all__ = ["Machine", "MACHINE_SECTIONS", "machine_from_tables", "box_served", "BoxServed",
-           "demand_margin", "reject_unserved", "cycle_time", "f_min", "CYCLE_SAMPLES", "F_MIN_GRID", "CYCLE_AT"]
+           "demand_margin", "reject_unserved", "SERVED_GRID", "cycle_time", "f_min", "CYCLE_SAMPLES", "F_MIN_GRID", "CYCLE_AT"]
 
 #: The config sections and their keys.
 MACHINE_SECTIONS = {
@@ -66,6 +66,10 @@ MACHINE_SECTIONS = {
 CYCLE_SAMPLES = 64
 #: Most grid points per axis of the sub-grid of W_P for the ``f_min`` objective.
 F_MIN_GRID = (5, 5, 4)
+#: The coarse grid of W_P on which Level 1 holds the motors' demand as a constraint
+#: (:func:`deltalib.level1.served_margin`; corners and faces included); the design
+#: checks its Pareto members over the full grid (:func:`reject_unserved`).
+SERVED_GRID = (5, 5, 4)
 #: Where the ``cycle_time`` objective places the cycle.
 CYCLE_AT = ("center", "worst")
 
