@@ -58,6 +58,9 @@ STANDARD_LIFT_M = 0.025
 STANDARD_STROKE_M = 0.305
 #: Instants per cycle by default.
 DEFAULT_SAMPLES = 600
+#: Instants (placements times samples) per pass of the dynamic model in
+#: :class:`CycleProfile`; Ctrl-C is acted on between two passes.
+CHUNK_SAMPLES = 1 << 16
 
 
 @dataclass(frozen=True)
@@ -161,6 +164,9 @@ class Cycle:
 
     @property
     def direction(self) -> np.ndarray:
+        q, rest = divmod(self.direction_deg, 90.0)
+        if rest == 0.0:  # along an axis: exact (a firmware frame's x is the thesis's y)
+            return np.array([(1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (-1.0, 0.0, 0.0), (0.0, -1.0, 0.0)][int(q) % 4])
         d = math.radians(self.direction_deg)
         return np.array([math.cos(d), math.sin(d), 0.0])
 
@@ -294,18 +300,21 @@ class CycleProfile:
 
     A cycle that leaves the workspace or passes through a singularity raises
     :class:`~deltalib.errors.InputError` naming its centre and the first bad point.
+    ``show_point``: how such a message shows a centre (a function of a thesis-frame
+    point; default the point itself), for a robot typed in a firmware's frame.
     Attributes (stacked over placements k and instants n): ``inertial`` (k, n, 3) and
     ``gravity`` (k, n, 3) arm torques (N m at T = 1 s), ``speed`` (k, n, 3) arm speeds
     (rad/s at T = 1 s), ``points`` (k, n, 3).
     """
 
-    def __init__(self, dynamics: Dynamics, cycles, samples: int = DEFAULT_SAMPLES):
+    def __init__(self, dynamics: Dynamics, cycles, samples: int = DEFAULT_SAMPLES, *, show_point=None):
         if not isinstance(dynamics, Dynamics):
             raise InputError(f"expected a Dynamics, got {type(dynamics).__name__}")
         cycles = [cycles] if isinstance(cycles, Cycle) else list(cycles)
         if not cycles or not all(isinstance(c, Cycle) for c in cycles):
             raise InputError("cycles must be one Cycle or a non-empty sequence of them")
         self.dynamics, self.cycles = dynamics, cycles
+        self._show = (lambda p: p) if show_point is None else show_point
         first = cycles[0]
         same = all((c.unit_m, c.scale, c.direction_deg, c.law) == (first.unit_m, first.scale, first.direction_deg,
                                                                    first.law) for c in cycles)
@@ -322,16 +331,36 @@ class CycleProfile:
             v = np.stack([s.velocity for s in shots])
             acc = np.stack([s.acceleration for s in shots])
             t = shots[0].t
+        # the placements in chunks of about CHUNK_SAMPLES instants, with a safe point for
+        # Ctrl-C before each (deltalib.interrupt): a box of many placements is a long pass
+        per = max(1, CHUNK_SAMPLES // P.shape[1])
+        inertial, gravity, speed = (np.empty(P.shape) for _ in range(3))
+        k0 = 0
         try:
-            jm, parts = dynamics.motion_and_torques(P, v, acc)
-            speed = jm.theta_dot
+            for k0 in range(0, P.shape[0], per):
+                interrupt.check()
+                sl = slice(k0, k0 + per)
+                jm, parts = dynamics.motion_and_torques(P[sl], v[sl], acc[sl])
+                inertial[sl], gravity[sl], speed[sl] = parts.inertial, parts.gravity, jm.theta_dot
         except DeltaError as exc:
-            k = int(exc.index[0]) if getattr(exc, "index", None) else 0
-            where = ", ".join(f"{x:.6g}" for x in cycles[k].center)
+            index = None if not getattr(exc, "index", None) else (int(exc.index[0]) + k0,
+                                                                   *(int(i) for i in exc.index[1:]))
+            k = index[0] if index else 0
+            where = self._where(k)
+            if show_point is not None and index:
+                # the kinematics names the point in the thesis frame: show it as the user's
+                bad = np.asarray(self._show(P[index]), float)
+                why = "outside the workspace" if "outside" in str(exc) else "at or near a singularity"
+                raise InputError(f"the cycle about ({where}) cannot be run: it reaches "
+                                 f"({', '.join(f'{x:.6g}' for x in bad)}), {why}") from None
             raise InputError(f"the cycle about ({where}) cannot be run: {exc}") from None
         self.t = t
-        self.points, self.inertial, self.gravity, self.speed = P, parts.inertial, parts.gravity, speed
+        self.points, self.inertial, self.gravity, self.speed = P, inertial, gravity, speed
         self.gear = dynamics.motor.gear
+
+    def _where(self, k: int) -> str:
+        """The centre of cycle ``k`` as a message shows it (``show_point``: a robot's frame)."""
+        return ", ".join(f"{x:.6g}" for x in np.asarray(self._show(np.asarray(self.cycles[k].center)), float))
 
     def torques(self, cycle_time_s: float) -> np.ndarray:
         """Motor torques (k, n, 3), N m, for the cycle run in ``cycle_time_s``."""
@@ -383,7 +412,7 @@ class CycleProfile:
             hold = np.max(np.abs(self.gravity), axis=(1, 2)) / self.gear
             if np.any(hold >= limit):
                 i = int(np.argmax(hold))
-                where = ", ".join(f"{x:.6g}" for x in self.cycles[i].center)
+                where = self._where(i)
                 raise InputError(f"the motors cannot hold the robot at rest on the cycle about ({where}): "
                                  f"{hold[i]:.6g} N m at the motor shaft, max_torque_Nm = {limit:g}")
             if method == "closed":
@@ -400,13 +429,13 @@ class CycleProfile:
             moving = D > 0.0
             lo = hi * 1e-3
             for _ in range(60):  # lower bounds where the limit is exceeded
-                interrupt.check()  # each step is numpy over every placement and sample
+                interrupt.check()  # a safe point at each step (a box's profile is large)
                 ok = self._torque_ok(np.where(moving, lo, 1.0), limit) & moving
                 if not ok.any():
                     break
                 lo = np.where(ok, lo * 1e-3, lo)
             for _ in range(200):
-                interrupt.check()
+                interrupt.check()  # a safe point at each bisection step
                 mid = np.sqrt(lo * hi)
                 ok = self._torque_ok(np.where(moving, mid, 1.0), limit)
                 hi = np.where(moving & ok, mid, hi)
@@ -446,8 +475,12 @@ def cycle_time_map(dynamics: Dynamics, centres, motor: Motor | None = None, *, s
     shape = Cycle(flat[0], dynamics.scale, scale=scale, direction_deg=direction_deg, law=law)
     path = shape.sample(samples).points - np.asarray(shape.center)
     P = flat[:, None, :] + path[None, :, :]
-    _, valid = _kinematics.jacobian(dynamics.model, P, invalid="nan")
-    runnable = np.all(valid, axis=1)
+    runnable = np.empty(len(flat), dtype=bool)
+    per = max(1, CHUNK_SAMPLES // P.shape[1])
+    for k0 in range(0, len(flat), per):  # in chunks, with a safe point for Ctrl-C before each
+        interrupt.check()
+        _, valid = _kinematics.jacobian(dynamics.model, P[k0:k0 + per], invalid="nan")
+        runnable[k0:k0 + per] = np.all(valid, axis=1)
     out = np.full(len(flat), np.nan)
     if runnable.any():
         cycles = [Cycle(c, dynamics.scale, scale=scale, direction_deg=direction_deg, law=law)
