@@ -50,8 +50,8 @@ def select(backend: str) -> str:
 def kernels(module: str = "drivers"):
     """A module of the kernel layer, ``deltalib.kernels.<module>``, imported on first use:
     by default the drivers the models call, ``"tolerance"`` for the manufacturing
-    tolerance model's kernels, ``"singular"`` for the usable workspace's pose check, or
-    ``"robot"`` for the robot as built."""
+    tolerance model's kernels, ``"singular"`` for the usable workspace's pose check,
+    ``"robot"`` for the robot as built, or ``"pruning"`` for the pruned stiffness reduction."""
     if module not in _KERNELS:
         # OpenMP worker threads that spin between parallel regions take the core from the
         # Python thread that prepares the next call: on a 2-core machine that more than
@@ -70,9 +70,13 @@ def kernels(module: str = "drivers"):
             from .kernels import singular as loaded
         elif module == "robot":
             from .kernels import robot as loaded
+        elif module == "pruning":
+            # the drivers' guard is set first: the pruned reduction calls through it
+            kernels("drivers")
+            from .kernels import pruning as loaded
         else:
             raise DeltaError(f"no kernel module {module!r}: choose 'drivers', 'tolerance', "
-                             "'singular' or 'robot'")
+                             "'singular', 'robot' or 'pruning'")
         _KERNELS[module] = loaded
     return _KERNELS[module]
 

@@ -63,7 +63,32 @@ __all__ = [
     "ellipsoid",
     "Ellipsoid",
     "sym3_eigvalsh",
+    "pruning",
 ]
+
+#: Whether :func:`grid_indices` prunes by default (``prune=None``): the compiled path then
+#: evaluates only the blocks of the grid that can hold kappa_W or eta_W
+#: (:mod:`deltalib.kernels.pruning`), with the full pass's answer to the bit.  Set it with
+#: :func:`pruning`.
+PRUNE = True
+
+
+class pruning:
+    """``with stiffness.pruning(False): ...`` runs :func:`grid_indices` (and so Level 1's
+    kappa_W and eta_W) without pruning inside the block, for comparison (the benchmark);
+    the previous setting is restored on exit."""
+
+    def __init__(self, on: bool) -> None:
+        self.on = bool(on)
+
+    def __enter__(self):
+        global PRUNE
+        self.saved, PRUNE = PRUNE, self.on
+        return self
+
+    def __exit__(self, *exc) -> None:
+        global PRUNE
+        PRUNE = self.saved
 
 
 def _check_k(k: float) -> float:
@@ -301,7 +326,7 @@ def _point_set(points) -> np.ndarray:
 
 
 def grid_indices(geometry: Geometry, xs, ys, zs, *, k: float = 1.0, backend: str = "auto",
-                 invalid: str = "raise"):
+                 invalid: str = "raise", prune: bool | None = None):
     """:func:`workspace_indices` over the regular grid xs x ys x zs (1-D axes, any
     lengths), without building the grid: ``(kappa_W, eta_W)``.
 
@@ -311,7 +336,13 @@ def grid_indices(geometry: Geometry, xs, ys, zs, *, k: float = 1.0, backend: str
     ``(kappa_W, eta_W, valid)`` instead, NaN figures and ``valid=False`` when some grid
     point is bad: Level 1 only needs to know that the objectives do not exist.  The
     compiled path generates the points from the axes chunk by chunk (Level 1 calls this
-    for every design, on the 256,000-point grid of W_P)."""
+    for every design, on the 256,000-point grid of W_P).
+
+    ``prune`` (default :data:`PRUNE`): on the compiled path, for a drawing, evaluate only
+    the blocks of points whose rigorous bounds can still reach an extremum
+    (:mod:`deltalib.kernels.pruning`): the same kappa_W and eta_W, to the last bit, and the
+    same first bad point, from a fraction of the points.  The numpy path and a robot as
+    built evaluate every point."""
     _check_mode(invalid)
     try:
         axes = [np.asarray(v, dtype=float) for v in (xs, ys, zs)]
@@ -334,8 +365,9 @@ def grid_indices(geometry: Geometry, xs, ys, zs, *, k: float = 1.0, backend: str
             red = _backend.kernels().reduce_robot_axes(ROBOT_STIFFNESS, *axes, _robot.leg_table(robot),
                                                        1.0, locate=invalid == "raise")
         else:
-            red = _backend.kernels().reduce_axes(STIFFNESS, *scaled, *_abrr(geometry.reduced()), 1.0,
-                                                 locate=invalid == "raise")
+            pruned = PRUNE if prune is None else bool(prune)
+            red = _backend.kernels("pruning" if pruned else "drivers").reduce_axes(
+                STIFFNESS, *scaled, *_abrr(geometry.reduced()), 1.0, locate=invalid == "raise")
         if red.bad:
             if invalid == "nan":
                 return np.nan, np.nan, False

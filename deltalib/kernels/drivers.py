@@ -295,11 +295,15 @@ class Reduction:
     index, measure), empty when every point is good; ``evaluated``: how many points were
     evaluated (half a y-symmetric grid); ``bad``: whether some point was bad."""
 
-    __slots__ = ("values", "status", "where", "measure", "evaluated", "bad")
+    __slots__ = ("values", "status", "where", "measure", "evaluated", "bad", "computed", "boxes")
 
-    def __init__(self, values, status, where, measure, evaluated, bad):
+    def __init__(self, values, status, where, measure, evaluated, bad, computed=None, boxes=0):
         self.values, self.status, self.where = values, status, where
         self.measure, self.evaluated, self.bad = measure, evaluated, bad
+        #: points the kernels actually evaluated (fewer than ``evaluated`` when pruned), and
+        #: boxes of points bounded (:mod:`.pruning`)
+        self.computed = evaluated if computed is None else computed
+        self.boxes = boxes
 
 
 def _reduce(G, xs, ys, zs, from_axes, nj, check, kind, g, locate, total, stop_at_bad):
@@ -362,7 +366,8 @@ def reduce_axes(kind: int, xs, ys, zs, a, b, R, r, p0, p1=0.0, *, locate: bool =
     """Reduce ``kind`` over the grid xs x ys x zs (finite 1-D axes), generating its points
     chunk by chunk; flat indices are those of the grid (nx, ny, nz).  When ys mirrors
     itself only ys[: (ny + 1) // 2] is evaluated.  ``locate=False``: only say whether some
-    point is bad (``bad``), stopping early (Level 1 needs no more of a design that has one)."""
+    point is bad (``bad``), stopping early (Level 1 needs no more of a design that has one).
+    :func:`.pruning.reduce_axes` gives the same for STIFFNESS from fewer points."""
     return _reduce_axes(kind, xs, ys, zs, _args(a, b, R, r, p0, p1), locate, True)
 
 
