@@ -181,6 +181,21 @@ class FirstBad:
                                 math.nan if meas is None else float(meas[pos]))
         return True
 
+    def note_at(self, status, measure, where) -> bool:
+        """As :meth:`note` for a piece whose points have the flat indices ``where``
+        (increasing), pieces in any order: a class keeps its smallest flat index."""
+        status = np.asarray(status).reshape(-1)
+        if not status.any():
+            return False
+        meas = np.asarray(measure, float).reshape(-1)
+        for k, codes in enumerate(PRECEDENCE):
+            mask = np.isin(status, codes)
+            if mask.any():
+                pos = int(np.argmax(mask))
+                if k not in self.seen or int(where[pos]) < self.seen[k][0]:
+                    self.seen[k] = (int(where[pos]), int(status[pos]), float(meas[pos]))
+        return True
+
     def raise_first(self, points, **kw) -> None:
         if not self.seen:
             return

@@ -47,6 +47,7 @@ import numpy as np
 
 from . import backend as _backend
 from . import budget as _budget
+from . import interrupt
 from . import robot as _robot
 from .errors import DeltaError, FirstBad, InputError, RangeError, raise_first
 from .geometry import Geometry, as_points, check_far, from_unit, to_unit
@@ -341,8 +342,9 @@ def grid_indices(geometry: Geometry, xs, ys, zs, *, k: float = 1.0, backend: str
     ``prune`` (default :data:`PRUNE`): on the compiled path, for a drawing, evaluate only
     the blocks of points whose rigorous bounds can still reach an extremum
     (:mod:`deltalib.kernels.pruning`): the same kappa_W and eta_W, to the last bit, and the
-    same first bad point, from a fraction of the points.  The numpy path and a robot as
-    built evaluate every point."""
+    same first bad point, from a fraction of the points; the numpy path prunes with the
+    same bounds computed on arrays (:mod:`deltalib.kernels.boxes_np`).  A robot as built
+    is reduced over every point."""
     _check_mode(invalid)
     try:
         axes = [np.asarray(v, dtype=float) for v in (xs, ys, zs)]
@@ -386,15 +388,20 @@ def grid_indices(geometry: Geometry, xs, ys, zs, *, k: float = 1.0, backend: str
     shape = tuple(v.size for v in axes)
     bad = FirstBad()
     kappa_max, eta_min = -math.inf, math.inf
-    for start, pts in grid_slabs(axes):
-        n, dtheta, det, status, measure = _pose(geometry, pts)
-        if bad.note(status, measure, start):
-            if invalid == "nan":
-                return np.nan, np.nan, False
-            continue  # only the first bad point of each class is wanted now
-        sig = _eigen(n, dtheta, det, 1.0)
-        kappa_max = max(kappa_max, float((1.0 / sig[..., 0]).max()))
-        eta_min = min(eta_min, float((sig[..., 0] / sig[..., 2]).min()))
+    if robot is None and (PRUNE if prune is None else bool(prune)):
+        kappa_max, eta_min = _pruned_numpy(geometry, axes, bad, invalid == "nan")
+        if bad.seen and invalid == "nan":
+            return np.nan, np.nan, False
+    else:
+        for start, pts in grid_slabs(axes):
+            n, dtheta, det, status, measure = _pose(geometry, pts)
+            if bad.note(status, measure, start):
+                if invalid == "nan":
+                    return np.nan, np.nan, False
+                continue  # only the first bad point of each class is wanted now
+            sig = _eigen(n, dtheta, det, 1.0)
+            kappa_max = max(kappa_max, float((1.0 / sig[..., 0]).max()))
+            eta_min = min(eta_min, float((sig[..., 0] / sig[..., 2]).min()))
 
     def point(flat):
         i, j, m = np.unravel_index(flat, shape)
@@ -403,6 +410,119 @@ def grid_indices(geometry: Geometry, xs, ys, zs, *, k: float = 1.0, backend: str
     bad.raise_first(point, geometry=geometry, shape=shape, flat_message=True, scale_exp=e)
     res = float(_kappa_back(kappa_max, e, k, "stiffness index kappa_W")), float(eta_min)
     return res if invalid == "raise" else (*res, True)
+
+
+def _block_boxes(v, size):
+    """(first index, end index, centre, half width) of the blocks of ``size`` consecutive
+    entries of the axis v, each interval padded to hold its entries in exact arithmetic
+    (as :func:`deltalib.kernels.pruning._span`)."""
+    start = np.arange(0, v.size, size)
+    end = np.minimum(start + size, v.size)
+    lo, hi = np.minimum.reduceat(v, start), np.maximum.reduceat(v, start)
+    u = 2.0 ** -52
+    c = 0.5 * (lo + hi)
+    h = 0.5 * (hi - lo) * (1.0 + 8.0 * u) + 8.0 * u * np.maximum(np.abs(lo), np.abs(hi)) + 1e-300
+    return start, end, c, h
+
+
+def _pruned_numpy(geometry: Geometry, axes, bad: FirstBad, stop_at_bad: bool):
+    """The numpy path's twin of :mod:`deltalib.kernels.pruning` over the whole grid of
+    ``axes`` (no mirror half, as the numpy path): (max kappa_s, min eta_s) in the scaled
+    unit over the points not proved to lie below them, the first bad points noted in
+    ``bad``.  The same blocks and bounds (:mod:`deltalib.kernels.boxes_np`, the numba
+    bounds' arithmetic on arrays), the same pruning rule; the remaining leaves in one pass
+    (in slabs of workspace.SLAB_POINTS points), their values those of the full pass point
+    for point, so the extrema and the first bad points are the full pass's."""
+    from .kernels import boxes_np
+    from .kernels.status import PRUNE_LEAF, PRUNE_MARGIN
+    from .workspace import SLAB_POINTS
+
+    e = geometry.unit_exp
+    g = geometry.reduced()
+    scaled = [np.ldexp(v, -e) if e else v for v in axes]
+    nx, ny, nz = (v.size for v in axes)
+    m = PRUNE_MARGIN
+    state = {"k": -math.inf, "e": math.inf, "n": 0}
+
+    def boxes(size, blocks=None):
+        """Bounds of the blocks of ``size`` points a side, all of them or those of the
+        index triples ``blocks`` (3, n), C order: (starts, ends, GOOD, KAPPA, ETA)."""
+        parts = [_block_boxes(v, size) for v in scaled]
+        if blocks is None:
+            blocks = np.indices([p[0].size for p in parts]).reshape(3, -1)
+        s0 = [parts[j][0][blocks[j]] for j in range(3)]
+        s1 = [parts[j][1][blocks[j]] for j in range(3)]
+        c = [parts[j][2][blocks[j]] for j in range(3)]
+        h = [parts[j][3][blocks[j]] for j in range(3)]
+        G, K, E = boxes_np.stiffness_boxes(*c, *h, g.a, g.b, g.R, g.r)
+        return s0, s1, G, K, E
+
+    def flat_of(s0, s1, sel):
+        """The flat indices of the points of the boxes ``sel`` (increasing)."""
+        idx = []
+        for b in np.flatnonzero(sel):
+            i = np.arange(s0[0][b], s1[0][b])
+            j = np.arange(s0[1][b], s1[1][b])
+            k = np.arange(s0[2][b], s1[2][b])
+            idx.append(((i[:, None, None] * ny + j[None, :, None]) * nz + k[None, None, :]).ravel())
+        return np.sort(np.concatenate(idx)) if idx else np.empty(0, np.int64)
+
+    def evaluate(flat):
+        for lo in range(0, flat.size, SLAB_POINTS):
+            interrupt.check()  # a safe point between two slabs
+            f = flat[lo:lo + SLAB_POINTS]
+            i, rest = np.divmod(f, ny * nz)
+            j, k = np.divmod(rest, nz)
+            P = np.stack([axes[0][i], axes[1][j], axes[2][k]], axis=-1)
+            n, dtheta, det, status, measure = _pose(geometry, P)
+            state["n"] += f.size
+            if bad.note_at(status, measure, f):
+                if stop_at_bad:
+                    return
+                continue
+            if bad.seen:
+                continue  # the answer is an error: only the first bad points are wanted
+            sig = _eigen(n, dtheta, det, 1.0)
+            state["k"] = max(state["k"], float((1.0 / sig[..., 0]).max()))
+            state["e"] = min(state["e"], float((sig[..., 0] / sig[..., 2]).min()))
+
+    def prunable(G, K, E):
+        return (G == 2.0) & (K * (1.0 + m) < state["k"]) & (E * (1.0 - m) > state["e"])
+
+    # parents: bounded; the two most likely to hold the extrema evaluated in full
+    p0, p1, GP, KP, EP = boxes(2 * PRUNE_LEAF)
+    good = GP > 0.0
+    pk = int(np.argmax(np.where(good, KP, -np.inf))) if good.any() else 0
+    pe = int(np.argmin(np.where(good, EP, np.inf))) if good.any() else 0
+    first = np.zeros(GP.size, bool)
+    first[[pk, pe]] = True
+    done = flat_of(p0, p1, first)
+    evaluate(done)
+    if bad.seen and stop_at_bad:
+        return state["k"], state["e"]
+    # leaves of the parents that cannot be pruned, bounded and pruned in turn
+    keep = ~first & ~prunable(GP, KP, EP)
+    nl = [-(-v.size // PRUNE_LEAF) for v in axes]
+    npar = [-(-v // 2) for v in nl]
+    li = np.indices(nl).reshape(3, -1)
+    parent = ((li[0] // 2) * npar[1] + li[1] // 2) * npar[2] + li[2] // 2
+    li = li[:, keep[parent]]
+    if li.shape[1]:
+        l0, l1, GL, KL, EL = boxes(PRUNE_LEAF, li)
+        # the leaves not proved good first (evaluated whatever the extrema), then the most
+        # promising eighth of the others, then what the extrema so far cannot prune
+        unproven = GL == 0.0
+        evaluate(flat_of(l0, l1, unproven))
+        if bad.seen and stop_at_bad:
+            return state["k"], state["e"]
+        reach = np.maximum(KL / state["k"], state["e"] / np.where(EL > 0.0, EL, np.nan))
+        rest = np.flatnonzero(~unproven & ~prunable(GL, KL, EL))
+        top = rest[np.argsort(-np.nan_to_num(reach[rest], nan=np.inf), kind="stable")[:max(1, rest.size // 8)]]
+        sel = np.zeros(GL.size, bool)
+        sel[top] = True
+        evaluate(flat_of(l0, l1, sel))
+        evaluate(flat_of(l0, l1, ~unproven & ~sel & ~prunable(GL, KL, EL)))
+    return state["k"], state["e"]
 
 
 class Ellipsoid(NamedTuple):

@@ -15,8 +15,10 @@ a side and *parents* of 2 x 2 x 2 leaves, and:
    :mod:`.tmgen`) and whose bounds cannot reach the extrema,
    ``K (1 + margin) < kbest and E (1 - margin) > ebest``; bounds the leaves of the others
    and prunes them the same way;
-4. evaluates the remaining leaves best first, in rounds, the extrema updated and the
-   remaining leaves pruned again after each round.
+4. evaluates the remaining leaves: first those not proved good (evaluated whatever the
+   extrema, they often hold one: the smallest eta_s lies near a singularity), then the
+   others best first, in rounds of doubling size, the extrema updated and the remaining
+   leaves pruned again after each round.
 
 Why the answer is the full pass's to the bit.  A pruned block is proved good, with
 margins far above the kernels' rounding, so the kernels give each of its points the
@@ -44,13 +46,13 @@ from .drivers import MAX_POINTS, _call, _class, _result, reduce_axes as _full_ax
 from .grids import axis_mirrored
 from .jit import jit, pjit, prange, threads
 from .point import eval_chunk
-from .status import CHUNK, STIFFNESS
+from .status import CHUNK, PRUNE_LEAF, PRUNE_MARGIN, STIFFNESS
 
 #: Relative margin by which a block's bound must clear the extremum found so far for the
-#: block to be pruned: covers the kernels' rounding at a well-conditioned point.
-MARGIN = 1e-6
-#: Points a side of a leaf: 4 x 4 x 4 = 64 points, a parent 512.
-LEAF = 4
+#: block to be pruned (:data:`.status.PRUNE_MARGIN`).
+MARGIN = PRUNE_MARGIN
+#: Points a side of a leaf: 4 x 4 x 4 = 64 points, a parent 512 (:data:`.status.PRUNE_LEAF`).
+LEAF = PRUNE_LEAF
 #: Leaves evaluated per thread in one round of step 4 before the extrema prune again.
 ROUND = 2
 _U = 2.0 ** -52
@@ -263,7 +265,11 @@ def prune_stiffness(xs, ys, zs, nj, a, b, R, r, locate, leaf, margin, nthreads, 
     for m in order:
         todo[ntodo] = m
         ntodo += 1
+    nunproven = 0
+    for m in range(npend):
+        nunproven += 1 if G2[m] == 0.0 else 0
     rounds = 0
+    size = ROUND * T
     while ntodo > 0 and not (found_bad and not locate):
         # keep what the extrema so far cannot prune, in order
         keep = 0
@@ -275,8 +281,15 @@ def prune_stiffness(xs, ys, zs, nj, a, b, R, r, locate, leaf, margin, nthreads, 
         ntodo = keep
         if ntodo == 0:
             break
-        # a round: the first ROUND * T leaves; all of them once the bounds cannot help
-        take = ntodo if (rounds >= 2 or not prune) else min(ntodo, ROUND * T)
+        # a round: first every leaf not proved good (they are first in the order and are
+        # evaluated whatever the extrema); then ROUND leaves a thread, doubling each round
+        if not prune:
+            take = ntodo
+        elif rounds == 0 and nunproven > 0:
+            take = min(ntodo, nunproven)
+        else:
+            take = min(ntodo, size)
+            size *= 2
         for t in prange(T):
             for s in range(t, take, T):
                 m = todo[s]

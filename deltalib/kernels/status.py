@@ -55,3 +55,11 @@ REACH_TOL = 1e-12
 #: Forward kinematics: the sphere centres count as collinear when |d|^2 <= COLLINEAR_TOL a^4,
 #: d = (S_2 - S_1) x (S_3 - S_1).
 COLLINEAR_TOL = 1e-24
+
+# --- the pruned stiffness reduction (kernels/pruning.py and the numpy path's twin) --------
+#: Relative margin by which a block's bounds must clear the extremum found so far for the
+#: block to be skipped: covers the rounding of either path's indices at a well-conditioned
+#: point (measured at about 1e-12 by tests/test_pruning.py).
+PRUNE_MARGIN = 1e-6
+#: Points a side of a leaf block: 4 x 4 x 4 = 64 points; a parent block is 2 x 2 x 2 leaves.
+PRUNE_LEAF = 4
