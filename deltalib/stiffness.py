@@ -445,9 +445,9 @@ def _pruned_numpy(geometry: Geometry, axes, bad: FirstBad, stop_at_bad: bool):
     state = {"k": -math.inf, "e": math.inf, "n": 0}
 
     def boxes(size, blocks=None):
-        """Bounds of the blocks of ``size`` points a side, all of them or those of the
+        """Bounds of the blocks of ``size`` (x, y, z) points, all of them or those of the
         index triples ``blocks`` (3, n), C order: (starts, ends, GOOD, KAPPA, ETA)."""
-        parts = [_block_boxes(v, size) for v in scaled]
+        parts = [_block_boxes(v, s) for v, s in zip(scaled, size)]
         if blocks is None:
             blocks = np.indices([p[0].size for p in parts]).reshape(3, -1)
         s0 = [parts[j][0][blocks[j]] for j in range(3)]
@@ -489,8 +489,20 @@ def _pruned_numpy(geometry: Geometry, axes, bad: FirstBad, stop_at_bad: bool):
     def prunable(G, K, E):
         return (G == 2.0) & (K * (1.0 + m) < state["k"]) & (E * (1.0 - m) > state["e"])
 
-    # parents: bounded; the two most likely to hold the extrema evaluated in full
-    p0, p1, GP, KP, EP = boxes(2 * PRUNE_LEAF)
+    # parents: bounded; a sample (the grid's corners and each parent's middle point, its
+    # good points only: a bad one lies in a leaf not proved good, evaluated whole), then
+    # the two parents most likely to hold the extrema evaluated in full
+    p0, p1, GP, KP, EP = boxes([2 * s for s in PRUNE_LEAF])
+    mid = [(a + b - 1) // 2 for a, b in zip(p0, p1)]
+    ends = [np.array([0, 0, 0, 0, v.size - 1, v.size - 1, v.size - 1, v.size - 1]) for v in axes]
+    ends = [ends[0], ends[1][[0, 0, 4, 4, 0, 0, 4, 4]], ends[2][[0, 4, 0, 4, 0, 4, 0, 4]]]
+    P = np.stack([axes[j][np.concatenate([mid[j], ends[j]])] for j in range(3)], axis=-1)
+    n, dtheta, det, status, _ = _pose(geometry, P)
+    ok = status == 0
+    if ok.any():
+        sig = _eigen(n[ok], dtheta[ok], det[ok], 1.0)
+        state["k"] = float((1.0 / sig[..., 0]).max())
+        state["e"] = float((sig[..., 0] / sig[..., 2]).min())
     good = GP > 0.0
     pk = int(np.argmax(np.where(good, KP, -np.inf))) if good.any() else 0
     pe = int(np.argmin(np.where(good, EP, np.inf))) if good.any() else 0
@@ -500,28 +512,44 @@ def _pruned_numpy(geometry: Geometry, axes, bad: FirstBad, stop_at_bad: bool):
     evaluate(done)
     if bad.seen and stop_at_bad:
         return state["k"], state["e"]
-    # leaves of the parents that cannot be pruned, bounded and pruned in turn
-    keep = ~first & ~prunable(GP, KP, EP)
-    nl = [-(-v.size // PRUNE_LEAF) for v in axes]
+    # leaves of the parents not proved good: bounded, and those not proved good evaluated
+    # (whatever the extrema: they often hold one); then the leaves of the parents that the
+    # extrema so far cannot prune, bounded
+    nl = [-(-v.size // s) for v, s in zip(axes, PRUNE_LEAF)]
     npar = [-(-v // 2) for v in nl]
     li = np.indices(nl).reshape(3, -1)
     parent = ((li[0] // 2) * npar[1] + li[1] // 2) * npar[2] + li[2] // 2
-    li = li[:, keep[parent]]
-    if li.shape[1]:
-        l0, l1, GL, KL, EL = boxes(PRUNE_LEAF, li)
-        # the leaves not proved good first (evaluated whatever the extrema), then the most
-        # promising eighth of the others, then what the extrema so far cannot prune
-        unproven = GL == 0.0
-        evaluate(flat_of(l0, l1, unproven))
+    unproven_parent = ~first & (GP == 0.0)
+    la = li[:, unproven_parent[parent]]
+    if la.shape[1]:
+        a0, a1, GA, KA, EA = boxes(PRUNE_LEAF, la)
+        evaluate(flat_of(a0, a1, GA == 0.0))
         if bad.seen and stop_at_bad:
             return state["k"], state["e"]
-        reach = np.maximum(KL / state["k"], state["e"] / np.where(EL > 0.0, EL, np.nan))
-        rest = np.flatnonzero(~unproven & ~prunable(GL, KL, EL))
+        leaves = [(a0, a1, GA, KA, EA, GA != 0.0)]
+    else:
+        leaves = []
+    lb = li[:, (~first & (GP != 0.0) & ~prunable(GP, KP, EP))[parent]]
+    if lb.shape[1]:
+        b0, b1, GB, KB, EB = boxes(PRUNE_LEAF, lb)
+        leaves.append((b0, b1, GB, KB, EB, np.ones(GB.size, bool)))
+    # the remaining leaves not proved good, then the most promising eighth of the others,
+    # then what the extrema so far cannot prune
+    for l0, l1, GL, KL, EL, pending in leaves:
+        evaluate(flat_of(l0, l1, pending & (GL == 0.0)))
+    if bad.seen and stop_at_bad:
+        return state["k"], state["e"]
+    for l0, l1, GL, KL, EL, pending in leaves:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            reach = np.maximum(KL / state["k"], state["e"] / np.where(EL > 0.0, EL, np.nan))
+        rest = np.flatnonzero(pending & (GL != 0.0) & ~prunable(GL, KL, EL))
         top = rest[np.argsort(-np.nan_to_num(reach[rest], nan=np.inf), kind="stable")[:max(1, rest.size // 8)]]
         sel = np.zeros(GL.size, bool)
         sel[top] = True
         evaluate(flat_of(l0, l1, sel))
-        evaluate(flat_of(l0, l1, ~unproven & ~sel & ~prunable(GL, KL, EL)))
+        pending &= ~sel
+    for l0, l1, GL, KL, EL, pending in leaves:
+        evaluate(flat_of(l0, l1, pending & (GL != 0.0) & ~prunable(GL, KL, EL)))
     return state["k"], state["e"]
 
 

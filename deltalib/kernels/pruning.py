@@ -4,26 +4,29 @@ extrema, from a fraction of its points.
 kappa_s^W is a maximum and eta_s^W a minimum over the grid xs x ys[:nj] x zs (eqs. 3.9,
 3.11; :func:`.drivers.reduce_points` evaluates every point).  Most points cannot hold
 either extremum, and a rigorous bound over a block of them says so without evaluating
-them.  :func:`prune_stiffness` cuts the grid's index space into *leaves* of ``leaf`` points
-a side and *parents* of 2 x 2 x 2 leaves, and:
+them.  :func:`prune_stiffness` cuts the grid's index space into *leaves* of sx x sy x sz
+points (:data:`LEAF`) and *parents* of 2 x 2 x 2 leaves, and:
 
 1. bounds every parent over the box of its points (:func:`.boxes.stiffness_boxes`: whether
    every point is proved good, an upper bound of kappa_s and a lower bound of eta_s);
-2. evaluates the parent with the largest kappa bound and the one with the smallest eta
-   bound in full, which gives a first maximum kbest and minimum ebest;
-3. prunes every parent that is well conditioned (so that the bounds may prune it; see
-   :mod:`.tmgen`) and whose bounds cannot reach the extrema,
-   ``K (1 + margin) < kbest and E (1 - margin) > ebest``; bounds the leaves of the others
-   and prunes them the same way;
-4. evaluates the remaining leaves: first those not proved good (evaluated whatever the
-   extrema, they often hold one: the smallest eta_s lies near a singularity), then the
-   others best first, in rounds of doubling size, the extrema updated and the remaining
-   leaves pruned again after each round.
+2. evaluates a sample (the grid's corners and each parent's middle point), then the parent
+   with the largest kappa bound and the one with the smallest eta bound in full, which
+   gives a first maximum kbest and minimum ebest;
+3. bounds the leaves of the parents not proved good and evaluates those of them not
+   proved good (evaluated whatever the extrema, they often hold one: the smallest eta_s
+   lies near a singularity); then prunes every parent that is well conditioned (so that
+   the bounds may prune it; see :mod:`.tmgen`) and whose bounds cannot reach the extrema,
+   ``K (1 + margin) < kbest and E (1 - margin) > ebest``, and bounds the leaves of the
+   others;
+4. evaluates the remaining leaves: first those not proved good, then the others best
+   first, in rounds of doubling size, the extrema updated and the remaining leaves pruned
+   again after each round.
 
 Why the answer is the full pass's to the bit.  A pruned block is proved good, with
 margins far above the kernels' rounding, so the kernels give each of its points the
 status 0: it holds no bad point, and the first bad point of each class (smallest flat
-index) lies in the evaluated blocks, which are evaluated whole.  Every value the kernels
+index) lies in the evaluated blocks, which are evaluated whole (a bad point of the sample
+lies in one of them too).  Every value the kernels
 compute at a point of a pruned block is below kbest (above ebest): the bound holds for the
 exact indices, and ``margin`` (:data:`MARGIN`, relative) covers the kernels' own rounding
 error at a well-conditioned point, about 1e-12 and at most C u / WELL_REACH ~ 1e-10 C for a
@@ -51,7 +54,7 @@ from .status import CHUNK, PRUNE_LEAF, PRUNE_MARGIN, STIFFNESS
 #: Relative margin by which a block's bound must clear the extremum found so far for the
 #: block to be pruned (:data:`.status.PRUNE_MARGIN`).
 MARGIN = PRUNE_MARGIN
-#: Points a side of a leaf: 4 x 4 x 4 = 64 points, a parent 512 (:data:`.status.PRUNE_LEAF`).
+#: Points of a leaf along x, y, z: 8 x 4 x 2 = 64 points, a parent 512 (:data:`.status.PRUNE_LEAF`).
 LEAF = PRUNE_LEAF
 #: Leaves evaluated per thread in one round of step 4 before the extrema prune again.
 ROUND = 2
@@ -72,10 +75,11 @@ def _span(v, lo, hi):
 
 
 @jit
-def _box_ranges(ix, iy, iz, size, nx, nj, nz):
-    """Index ranges [i0, i1) x [j0, j1) x [k0, k1) of block (ix, iy, iz) of ``size``."""
-    i0, j0, k0 = ix * size, iy * size, iz * size
-    return i0, min(i0 + size, nx), j0, min(j0 + size, nj), k0, min(k0 + size, nz)
+def _box_ranges(ix, iy, iz, sx, sy, sz, nx, nj, nz):
+    """Index ranges [i0, i1) x [j0, j1) x [k0, k1) of block (ix, iy, iz) of sx x sy x sz
+    points."""
+    i0, j0, k0 = ix * sx, iy * sy, iz * sz
+    return i0, min(i0 + sx, nx), j0, min(j0 + sy, nj), k0, min(k0 + sz, nz)
 
 
 @jit
@@ -130,13 +134,55 @@ def _eval_block(xs, ys, zs, i0, i1, j0, j1, k0, k1, ny, a, b, R, r, X, Y, Z, V0,
 
 
 @jit
+def _add_leaves(p, py, pz, lx, ly, lz, state, pend, npend):
+    """Append to pend the leaves of parent p not yet evaluated; returns their new count."""
+    ix, rest = p // (py * pz), p % (py * pz)
+    iy, iz = rest // pz, rest % pz
+    for dx in range(2):
+        for dy in range(2):
+            for dz in range(2):
+                qx, qy, qz = 2 * ix + dx, 2 * iy + dy, 2 * iz + dz
+                if qx < lx and qy < ly and qz < lz:
+                    q = (qx * ly + qy) * lz + qz
+                    if state[q] == 0:
+                        pend[npend] = q
+                        npend += 1
+    return npend
+
+
+@pjit
+def _bound_leaves(xs, ys, zs, nx, nj, nz, sx, sy, sz, ly, lz, pend, m0, m1, LB, a, b, R, r,
+                  G2, K2, E2, T, prune):
+    """Bound the leaves pend[m0:m1] into G2, K2, E2[m0:m1] (not proved good without
+    ``prune``); returns how many boxes were bounded."""
+    for m in range(m0, m1):
+        q = pend[m]
+        qx, rest = q // (ly * lz), q % (ly * lz)
+        qy, qz = rest // lz, rest % lz
+        i0, i1, j0, j1, k0, k1 = _box_ranges(qx, qy, qz, sx, sy, sz, nx, nj, nz)
+        LB[0, m], LB[3, m] = _span(xs, i0, i1)
+        LB[1, m], LB[4, m] = _span(ys, j0, j1)
+        LB[2, m], LB[5, m] = _span(zs, k0, k1)
+    n = m1 - m0
+    if not prune or n <= 0:
+        for m in range(m0, m1):
+            G2[m], K2[m], E2[m] = 0.0, math.inf, -math.inf
+        return 0
+    for t in prange(T):
+        lo, hi = m0 + t * n // T, m0 + (t + 1) * n // T
+        stiffness_boxes(LB[0, lo:hi], LB[1, lo:hi], LB[2, lo:hi], LB[3, lo:hi], LB[4, lo:hi],
+                        LB[5, lo:hi], hi - lo, a, b, R, r, G2[lo:hi], K2[lo:hi], E2[lo:hi])
+    return n
+
+
+@jit
 def _prunable(good, K, E, kbest, ebest, margin):
     """Whether a block bounded by (good, K, E) can be skipped given the extrema so far."""
     return good == 2.0 and K * (1.0 + margin) < kbest and E * (1.0 - margin) > ebest
 
 
 @pjit
-def prune_stiffness(xs, ys, zs, nj, a, b, R, r, locate, leaf, margin, nthreads, prune):
+def prune_stiffness(xs, ys, zs, nj, a, b, R, r, locate, sx, sy, sz, margin, nthreads, prune):
     """The stiffness reduction of :func:`.drivers.reduce_points` (kind STIFFNESS, k = 1)
     over the grid xs x ys[:nj] x zs, pruned (see the module's docstring); ``prune=False``
     evaluates every block (the same code path with nothing skipped, for comparison).
@@ -146,10 +192,9 @@ def prune_stiffness(xs, ys, zs, nj, a, b, R, r, locate, leaf, margin, nthreads, 
     the drivers give them; stats (4,): points evaluated, boxes bounded, leaves evaluated,
     rounds)."""
     nx, ny, nz = xs.shape[0], ys.shape[0], zs.shape[0]
-    lx, ly, lz = -(-nx // leaf), -(-nj // leaf), -(-nz // leaf)
+    lx, ly, lz = -(-nx // sx), -(-nj // sy), -(-nz // sz)
     px, py, pz = -(-lx // 2), -(-ly // 2), -(-lz // 2)
     npar = px * py * pz
-    psize = 2 * leaf
     T = max(1, nthreads)
     # scratch per thread
     SX, SY, SZ = np.empty((T, CHUNK)), np.empty((T, CHUNK)), np.empty((T, CHUNK))
@@ -161,7 +206,7 @@ def prune_stiffness(xs, ys, zs, nj, a, b, R, r, locate, leaf, margin, nthreads, 
     for p in range(npar):
         ix, rest = p // (py * pz), p % (py * pz)
         iy, iz = rest // pz, rest % pz
-        i0, i1, j0, j1, k0, k1 = _box_ranges(ix, iy, iz, psize, nx, nj, nz)
+        i0, i1, j0, j1, k0, k1 = _box_ranges(ix, iy, iz, 2 * sx, 2 * sy, 2 * sz, nx, nj, nz)
         PB[0, p], PB[3, p] = _span(xs, i0, i1)
         PB[1, p], PB[4, p] = _span(ys, j0, j1)
         PB[2, p], PB[5, p] = _span(zs, k0, k1)
@@ -185,6 +230,34 @@ def prune_stiffness(xs, ys, zs, nj, a, b, R, r, locate, leaf, margin, nthreads, 
     kbest, ebest = -math.inf, math.inf
     nbox = npar if prune else 0
     found_bad = False
+    nsample = 0.0
+    if prune:
+        # 2a. first extrema from a sample: the grid's 8 corners and each parent's middle
+        # point (good points only: a bad one lies in a leaf not proved good, evaluated whole)
+        ns = 0
+        for p in range(npar + 8):
+            if p < npar:
+                ix, rest = p // (py * pz), p % (py * pz)
+                iy, iz = rest // pz, rest % pz
+                i0, i1, j0, j1, k0, k1 = _box_ranges(ix, iy, iz, 2 * sx, 2 * sy, 2 * sz, nx, nj, nz)
+                i, j, k = (i0 + i1 - 1) // 2, (j0 + j1 - 1) // 2, (k0 + k1 - 1) // 2
+            else:
+                c = p - npar
+                i = nx - 1 if c & 1 else 0
+                j = nj - 1 if c & 2 else 0
+                k = nz - 1 if c & 4 else 0
+            SX[0, ns], SY[0, ns], SZ[0, ns] = xs[i], ys[j], zs[k]
+            ns += 1
+            if ns == CHUNK or p == npar + 7:
+                eval_chunk(STIFFNESS, SX[0], SY[0], SZ[0], ns, a, b, R, r, 1.0, 0.0, SV[0, 0],
+                           SV[0, 1], SV[0, 2], SV[0, 3], SS[0], SM[0])
+                for c in range(ns):
+                    if SS[0, c] == 0.0:
+                        kbest = max(kbest, SV[0, 0, c])
+                        ebest = min(ebest, SV[0, 1, c])
+                nsample += ns
+                ns = 0
+    ksample, esample = kbest, ebest
     # 2. the parents most likely to hold the extrema, evaluated in full (serially)
     pk, pe = 0, 0
     for p in range(npar):
@@ -205,7 +278,7 @@ def prune_stiffness(xs, ys, zs, nj, a, b, R, r, locate, leaf, margin, nthreads, 
                         q = (qx * ly + qy) * lz + qz
                         if state[q] == 2 or (found_bad and not locate):
                             continue
-                        i0, i1, j0, j1, k0, k1 = _box_ranges(qx, qy, qz, leaf, nx, nj, nz)
+                        i0, i1, j0, j1, k0, k1 = _box_ranges(qx, qy, qz, sx, sy, sz, nx, nj, nz)
                         _eval_block(xs, ys, zs, i0, i1, j0, j1, k0, k1, ny, a, b, R, r,
                                     SX[0], SY[0], SZ[0], SV[0, 0], SV[0, 1], SV[0, 2], SV[0, 3],
                                     SS[0], SM[0], SI[0], out, first, fcode, fmeas, q, locate)
@@ -213,42 +286,56 @@ def prune_stiffness(xs, ys, zs, nj, a, b, R, r, locate, leaf, margin, nthreads, 
                         kbest = max(kbest, out[q, 0])
                         ebest = min(ebest, out[q, 1])
                         found_bad = found_bad or out[q, 2] > 0.0
-    # 3. the parents that cannot be pruned: their leaves, bounded
+    # 3. the leaves of the parents not proved good, bounded, and those of them not proved
+    # good evaluated now: the extrema often lie there (eta_s is smallest near a singularity)
+    # and the parents are then pruned with extrema that hold them; then the leaves of the
+    # parents that still cannot be pruned, bounded
     pend = np.empty(nleaf, np.int64)
+    LB = np.empty((6, nleaf))
+    G2, K2, E2 = np.empty(nleaf), np.empty(nleaf), np.empty(nleaf)
     npend = 0
     for p in range(npar):
-        if _prunable(GP[p], KP[p], EP[p], kbest, ebest, margin):
-            continue
-        ix, rest = p // (py * pz), p % (py * pz)
-        iy, iz = rest // pz, rest % pz
-        for dx in range(2):
-            for dy in range(2):
-                for dz in range(2):
-                    qx, qy, qz = 2 * ix + dx, 2 * iy + dy, 2 * iz + dz
-                    if qx < lx and qy < ly and qz < lz:
-                        q = (qx * ly + qy) * lz + qz
-                        if state[q] == 0:
-                            pend[npend] = q
-                            npend += 1
-    LB = np.empty((6, max(npend, 1)))
-    for m in range(npend):
-        q = pend[m]
-        qx, rest = q // (ly * lz), q % (ly * lz)
-        qy, qz = rest // lz, rest % lz
-        i0, i1, j0, j1, k0, k1 = _box_ranges(qx, qy, qz, leaf, nx, nj, nz)
-        LB[0, m], LB[3, m] = _span(xs, i0, i1)
-        LB[1, m], LB[4, m] = _span(ys, j0, j1)
-        LB[2, m], LB[5, m] = _span(zs, k0, k1)
-    G2, K2, E2 = np.empty(max(npend, 1)), np.empty(max(npend, 1)), np.empty(max(npend, 1))
-    if prune and npend > 0 and not (found_bad and not locate):
+        if GP[p] == 0.0:
+            npend = _add_leaves(p, py, pz, lx, ly, lz, state, pend, npend)
+    n1 = npend
+    if not (found_bad and not locate):
+        nbox += _bound_leaves(xs, ys, zs, nx, nj, nz, sx, sy, sz, ly, lz, pend, 0, n1, LB,
+                              a, b, R, r, G2, K2, E2, T, prune)
+        first1 = np.empty(n1, np.int64)
+        nf = 0
+        for m in range(n1):
+            if G2[m] == 0.0:
+                first1[nf] = m
+                nf += 1
         for t in prange(T):
-            lo, hi = t * npend // T, (t + 1) * npend // T
-            stiffness_boxes(LB[0, lo:hi], LB[1, lo:hi], LB[2, lo:hi], LB[3, lo:hi], LB[4, lo:hi],
-                            LB[5, lo:hi], hi - lo, a, b, R, r, G2[lo:hi], K2[lo:hi], E2[lo:hi])
-        nbox += npend
-    else:
-        for m in range(npend):
-            G2[m], K2[m], E2[m] = 0.0, math.inf, -math.inf
+            for s in range(t, nf, T):
+                q = pend[first1[s]]
+                qx, rest = q // (ly * lz), q % (ly * lz)
+                qy, qz = rest // lz, rest % lz
+                i0, i1, j0, j1, k0, k1 = _box_ranges(qx, qy, qz, sx, sy, sz, nx, nj, nz)
+                _eval_block(xs, ys, zs, i0, i1, j0, j1, k0, k1, ny, a, b, R, r,
+                            SX[t], SY[t], SZ[t], SV[t, 0], SV[t, 1], SV[t, 2], SV[t, 3],
+                            SS[t], SM[t], SI[t], out, first, fcode, fmeas, q, locate)
+                state[q] = 2
+        for s in range(nf):
+            q = pend[first1[s]]
+            kbest = max(kbest, out[q, 0])
+            ebest = min(ebest, out[q, 1])
+            found_bad = found_bad or out[q, 2] > 0.0
+    for p in range(npar):
+        if GP[p] != 0.0 and not _prunable(GP[p], KP[p], EP[p], kbest, ebest, margin):
+            npend = _add_leaves(p, py, pz, lx, ly, lz, state, pend, npend)
+    if not (found_bad and not locate):
+        nbox += _bound_leaves(xs, ys, zs, nx, nj, nz, sx, sy, sz, ly, lz, pend, n1, npend, LB,
+                              a, b, R, r, G2, K2, E2, T, prune)
+    # evaluated leaves are not pending any more
+    keep = 0
+    for m in range(npend):
+        if state[pend[m]] == 0:
+            pend[keep] = pend[m]
+            G2[keep], K2[keep], E2[keep] = G2[m], K2[m], E2[m]
+            keep += 1
+    npend = keep
     # 4. the remaining leaves, best first: unproven ones first, then by how far their bounds
     # reach beyond the extrema so far
     prio = np.empty(max(npend, 1))
@@ -296,7 +383,7 @@ def prune_stiffness(xs, ys, zs, nj, a, b, R, r, locate, leaf, margin, nthreads, 
                 q = pend[m]
                 qx, rest = q // (ly * lz), q % (ly * lz)
                 qy, qz = rest // lz, rest % lz
-                i0, i1, j0, j1, k0, k1 = _box_ranges(qx, qy, qz, leaf, nx, nj, nz)
+                i0, i1, j0, j1, k0, k1 = _box_ranges(qx, qy, qz, sx, sy, sz, nx, nj, nz)
                 _eval_block(xs, ys, zs, i0, i1, j0, j1, k0, k1, ny, a, b, R, r,
                             SX[t], SY[t], SZ[t], SV[t, 0], SV[t, 1], SV[t, 2], SV[t, 3],
                             SS[t], SM[t], SI[t], out, first, fcode, fmeas, q, locate)
@@ -318,7 +405,8 @@ def prune_stiffness(xs, ys, zs, nj, a, b, R, r, locate, leaf, margin, nthreads, 
     m1 = np.zeros((1, 4))
     for cls in range(4):
         f1[0, cls] = -1
-    kmax, emin, bad, npts, nev = -math.inf, math.inf, 0.0, 0.0, 0.0
+    # the sample's values are values at good grid points: they belong to the extrema
+    kmax, emin, bad, npts, nev = ksample, esample, 0.0, nsample, 0.0
     for q in range(nleaf):
         if state[q] != 2:
             continue
@@ -355,7 +443,7 @@ def reduce_axes(kind: int, xs, ys, zs, a, b, R, r, p0, p1=0.0, *, locate: bool =
         if total <= MAX_POINTS:
             best, diag, first, fcode, fmeas, stats = _call(
                 prune_stiffness, xs, ys, zs, nj, float(a), float(b), float(R), float(r),
-                bool(locate), LEAF, MARGIN, threads(), True)
+                bool(locate), LEAF[0], LEAF[1], LEAF[2], MARGIN, threads(), True)
             red = _result(STIFFNESS, best, diag, first, fcode, fmeas, total)
             red.computed, red.boxes = int(stats[0]), int(stats[1])
             return red

@@ -61,5 +61,8 @@ COLLINEAR_TOL = 1e-24
 #: block to be skipped: covers the rounding of either path's indices at a well-conditioned
 #: point (measured at about 1e-12 by tests/test_pruning.py).
 PRUNE_MARGIN = 1e-6
-#: Points a side of a leaf block: 4 x 4 x 4 = 64 points; a parent block is 2 x 2 x 2 leaves.
-PRUNE_LEAF = 4
+#: Points of a leaf block along x, y, z: 8 x 4 x 2 = 64 points; a parent block is 2 x 2 x 2
+#: leaves.  Thin in z, along which the indices of a Delta vary fastest: over the case
+#: study's W_P, a block of 8 x 8 x 4 points of a random design's grid is pruned 90 % of
+#: the time, one of 8 x 8 x 8 points 62 %, and boxes cost alike whatever their size.
+PRUNE_LEAF = (8, 4, 2)
