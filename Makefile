@@ -2,8 +2,9 @@
 #   make book   build the HTML book into _build/html (notebooks executed, cached)
 #   make test   unit tests + notebooks + book from scratch + browser test
 #   make lab    JupyterLab on notebooks/
-#   make bench  benchmarks: speed of the models and the design, the interval methods, the
-#               tolerance estimators, and the book's explorers (when the book is built)
+#   make bench  benchmarks: speed of the models and the design (the case study with its
+#               pruning on and off), the interval methods, the tolerance estimators, and
+#               the book's explorers (when the book is built)
 #   make stress hundreds of random Ctrl-C / SIGTERM to the long commands, beside CPU hogs
 #   make mutate mutation testing (mutmut) of the models, the design and the config; not
 #               part of make test (slow); make mutate MODULES=deltalib/config.py for one
@@ -148,6 +149,7 @@ lab: $(VENV_STAMP) git-filter
 
 bench: $(VENV_STAMP)
 	$(BIN)/python benchmarks/run.py
+	$(BIN)/python benchmarks/pruning.py
 	$(BIN)/python benchmarks/interval.py
 	$(BIN)/python benchmarks/tolerance.py --mc-stride 16
 	$(BIN)/python benchmarks/atlas.py
