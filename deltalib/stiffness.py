@@ -412,6 +412,11 @@ def grid_indices(geometry: Geometry, xs, ys, zs, *, k: float = 1.0, backend: str
     return res if invalid == "raise" else (*res, True)
 
 
+#: Boxes the numpy path bounds in one call of :func:`deltalib.kernels.boxes_np.stiffness_boxes`
+#: (about 20 MB of temporaries).
+BOX_PIECE = 256
+
+
 def _block_boxes(v, size):
     """(first index, end index, centre, half width) of the blocks of ``size`` consecutive
     entries of the axis v, each interval padded to hold its entries in exact arithmetic
@@ -454,8 +459,15 @@ def _pruned_numpy(geometry: Geometry, axes, bad: FirstBad, stop_at_bad: bool):
         s1 = [parts[j][1][blocks[j]] for j in range(3)]
         c = [parts[j][2][blocks[j]] for j in range(3)]
         h = [parts[j][3][blocks[j]] for j in range(3)]
-        G, K, E = boxes_np.stiffness_boxes(*c, *h, g.a, g.b, g.R, g.r)
-        return s0, s1, G, K, E
+        # in pieces of BOX_PIECE boxes: the generated code keeps about 10,000 temporaries
+        # per box alive until it returns (80 kB a box)
+        out = np.empty((3, c[0].size))
+        for lo in range(0, c[0].size, BOX_PIECE):
+            interrupt.check()  # a safe point between two pieces
+            sl = slice(lo, lo + BOX_PIECE)
+            out[:, sl] = boxes_np.stiffness_boxes(*(v[sl] for v in c), *(v[sl] for v in h),
+                                                  g.a, g.b, g.R, g.r)
+        return s0, s1, out[0], out[1], out[2]
 
     def flat_of(s0, s1, sel):
         """The flat indices of the points of the boxes ``sel`` (increasing)."""

@@ -29,8 +29,8 @@ index) lies in the evaluated blocks, which are evaluated whole (a bad point of t
 lies in one of them too).  Every value the kernels
 compute at a point of a pruned block is below kbest (above ebest): the bound holds for the
 exact indices, and ``margin`` (:data:`MARGIN`, relative) covers the kernels' own rounding
-error at a well-conditioned point, about 1e-12 and at most C u / WELL_REACH ~ 1e-10 C for a
-chain of C roundings; tests/test_pruning.py measures it against an independent
+error at a well-conditioned point, below 1e-13 where measured and at most about
+C u / WELL_REACH ~ 2e-10 C for a chain of C roundings; tests/test_pruning.py measures it against an independent
 computation.  kbest and ebest are values the kernels computed at good grid points, so the
 maximum over the evaluated points is the maximum over all points, and max and min do not
 round: the same float.

@@ -59,7 +59,7 @@ COLLINEAR_TOL = 1e-24
 # --- the pruned stiffness reduction (kernels/pruning.py and the numpy path's twin) --------
 #: Relative margin by which a block's bounds must clear the extremum found so far for the
 #: block to be skipped: covers the rounding of either path's indices at a well-conditioned
-#: point (measured at about 1e-12 by tests/test_pruning.py).
+#: point (below 1e-13 where tests/test_pruning.py measures it).
 PRUNE_MARGIN = 1e-6
 #: Points of a leaf block along x, y, z: 8 x 4 x 2 = 64 points; a parent block is 2 x 2 x 2
 #: leaves.  Thin in z, along which the indices of a Delta vary fastest: over the case
