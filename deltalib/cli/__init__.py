@@ -97,10 +97,7 @@ def cmd_stiffness(args):
     kappa, eta = stiffness_indices(model, point, k=k)
     out = {"stiffness_index": float(kappa), "condition_index": float(eta)}
     text = f"stiffness index kappa_s = {_fmt(kappa)}\ncondition index eta_s = {_fmt(eta)}"
-    more, lines = _link_commands.link_report(args, model, robot, point)
-    for key in ("K_without_links_N_per_mm", "K_with_links_N_per_mm"):  # in the robot's axes
-        if key in more:
-            more[key] = np.asarray(io.matrix(more[key])).tolist()
+    more, lines = _link_commands.link_report(args, model, robot, point)  # K in the robot's axes
     out.update(more)
     return out, "\n".join([text, *lines])
 

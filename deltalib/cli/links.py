@@ -33,14 +33,8 @@ def add_link_options(p) -> None:
 
 
 def _in_frame(args, K) -> np.ndarray:
-    """A stiffness matrix (thesis axes) along the robot's axes: R K R^T, R the rotation
-    (with z flipped) of :meth:`deltalib.frames.Frame.vector_from_thesis`."""
-    frame = machine_io(args).frame
-    K = np.asarray(K, float)
-    if frame.is_thesis:
-        return K
-    R = frame.vector_from_thesis(np.eye(3)).T
-    return R @ K @ R.T
+    """A stiffness matrix (thesis axes) along the robot's axes (:meth:`MachineIO.matrix`)."""
+    return np.asarray(machine_io(args).matrix(np.asarray(K, float)), float)
 
 
 def link_report(args, model, robot, point):
