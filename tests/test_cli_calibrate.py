@@ -109,8 +109,21 @@ def test_a_calibration_writes_a_robot_file_that_every_command_reads(files):
     assert rep["rms_after"] < 0.1 * rep["rms_before"]
     assert rep["validation"]["folds"] == 4
     robot = load_robot(out)
-    lib = cal.calibrate(NOMINAL, cal.read_measurements(files["good"]), folds=0).robot
-    np.testing.assert_allclose(robot.vector(), lib.vector(), atol=1e-9)
+    # the file holds the report's values; the library's fit of the same file, in this
+    # process, lands on the same robot within a thousandth of each parameter's standard
+    # error (the least squares stop at 1e-12 of the cost, and two processes may round
+    # their BLAS calls differently, which moves a poorly observed parameter by ~1e-8 cm)
+    values = np.array([math.radians(p["value"]) if p["name"].endswith("_deg") else p["value"]
+                       for p in rep["parameters"]])
+    np.testing.assert_allclose(robot.vector(), values, rtol=1e-13, atol=0)
+    lib = cal.calibrate(NOMINAL, cal.read_measurements(files["good"]), folds=0)
+    ident = np.array([p["identified"] for p in rep["parameters"]])
+    std = np.array([(math.radians(p["std"]) if p["name"].endswith("_deg") else p["std"])
+                    if p["identified"] else 0.0 for p in rep["parameters"]])
+    assert ident.sum() == 24 and np.all(std[ident] > 0)
+    diff = np.abs(robot.vector() - lib.robot.vector())
+    assert np.all(diff[~ident] == 0.0)            # fixed at nominal in both
+    assert np.all(diff[ident] <= 1e-3 * std[ident]), np.max(diff[ident] / std[ident])
     # the identified robot predicts the true one's positions to the noise
     theta = cal.poses_in_box(NOMINAL, 30, (40, 40, 30), seed=9)
     assert np.max(np.abs(rb.fk(robot, theta) - rb.fk(files["true"], theta))) < 0.005
