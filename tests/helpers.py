@@ -28,8 +28,11 @@ def cli_env(**extra) -> dict:
     return {**os.environ, "PYTHONPATH": path, **extra}
 
 
-def run_cli(*args, timeout: float = 120, env: dict | None = None, **kw) -> subprocess.CompletedProcess:
-    """Run ``deltalib ARGS`` to its end; stdout and stderr captured as text."""
+def run_cli(*args, timeout: float = 300, env: dict | None = None, **kw) -> subprocess.CompletedProcess:
+    """Run ``deltalib ARGS`` to its end; stdout and stderr captured as text.
+
+    ``timeout`` (s) only guards against a hang: it is no assertion of speed, and is set
+    far above what a busy 2-core machine running the tests in parallel needs."""
     return subprocess.run([*DELTALIB, *args], capture_output=True, text=True, timeout=timeout,
                           env=cli_env() if env is None else env, **kw)
 

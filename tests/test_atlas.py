@@ -42,7 +42,7 @@ seeds = [1, 2]
 """
 
 
-def run(*args, timeout=180):
+def run(*args, timeout=600):
     return run_cli(*args, timeout=timeout)
 
 
@@ -176,12 +176,12 @@ def test_interrupted_run_resumes_to_the_same_atlas(tmp_path, slow_reference):
     proc = subprocess.Popen([sys.executable, "-m", "deltalib", "atlas", "--config", str(cfg), "--out", str(out),
                              "--workers", "2", "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
-    deadline = time.time() + 120
+    deadline = time.time() + 600  # a hang guard, no assertion of speed
     while not list(out.glob("box*.json")):
         assert proc.poll() is None and time.time() < deadline, "no cell finished"
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the whole process group
-    stdout, stderr = proc.communicate(timeout=60)
+    stdout, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 130, stderr
     assert stdout == "" and stderr.strip().splitlines()[-1] == "interrupted"
     assert "Traceback" not in stderr
@@ -207,7 +207,7 @@ def test_killed_worker_still_yields_the_complete_atlas(tmp_path, slow_reference)
     def kill_one(futures):
         # wait until a worker runs a cell (its own state says so), then SIGKILL its process
         client = futures[0].client
-        deadline = time.time() + 120
+        deadline = time.time() + 600  # a hang guard, no assertion of speed
         while True:
             running = {w: keys for w, keys in client.run(_executing).items() if keys}
             if running or time.time() > deadline:

@@ -24,7 +24,7 @@ SCRIPT = Path(sys.executable).parent / "deltalib"
 def run(*args, exe=None):
     cmd = [exe] if exe else [sys.executable, "-m", "deltalib"]
     env = dict(os.environ, PYTHONWARNINGS="ignore")
-    return subprocess.run(cmd + list(args), capture_output=True, text=True, env=env, timeout=60)
+    return subprocess.run(cmd + list(args), capture_output=True, text=True, env=env, timeout=300)
 
 
 def run_json(*args):

@@ -31,7 +31,7 @@ def closure_jacobian(P):
 
 
 def run(*args):
-    return run_cli(*args, timeout=60)
+    return run_cli(*args, timeout=300)
 
 
 def corner_errors(P0, eps):

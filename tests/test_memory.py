@@ -24,7 +24,7 @@ G = Geometry(a=39.9863, b=79.9235, R=10.0166, r=9.9834)
 GEOM = ["--a", "30", "--b", "70", "--R", "20", "--r", "10"]
 
 
-def run(*args, timeout=60):
+def run(*args, timeout=300):
     return run_cli(*args, timeout=timeout)
 
 
