@@ -115,11 +115,19 @@ chromium:
 	  DEBIAN_FRONTEND=noninteractive apt-get install -y --no-install-recommends chromium fonts-liberation fonts-dejavu-core; \
 	fi
 
+## The unit tests and the notebooks run in TEST_JOBS processes (pytest-xdist; default: the
+## cores). A test file's tests stay in one process (--dist loadfile), so that its module
+## fixtures run once; the tests share no port, file or signal (each has its tmp_path, the
+## atlas's dashboard takes another port when 8787 is taken). TEST_JOBS=0 runs them in one.
+## At most 4 by default: each process holds its own compiled kernels and Level 1 runs.
+TEST_JOBS ?= $(shell n=$$(nproc 2>/dev/null || echo 2); [ $$n -gt 4 ] && n=4; echo $$n)
+XDIST = $(if $(filter-out 0 1,$(TEST_JOBS)),-n $(TEST_JOBS),)
+
 unit: $(VENV_STAMP)
-	$(BIN)/python -m pytest tests --ignore=tests/browser -q
+	$(BIN)/python -m pytest tests --ignore=tests/browser -q --durations=15 $(XDIST) $(if $(XDIST),--dist loadfile,)
 
 notebooks: $(VENV_STAMP)
-	$(BIN)/python -m pytest --nbmake --nbmake-timeout=$(NB_TIMEOUT) -q notebooks
+	$(BIN)/python -m pytest --nbmake --nbmake-timeout=$(NB_TIMEOUT) -q $(XDIST) notebooks
 
 browser: $(VENV_STAMP) chromium
 	$(BIN)/python -m pytest tests/browser -q
