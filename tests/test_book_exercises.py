@@ -70,3 +70,8 @@ def test_numbered_table_has_caption_name_and_both_forms():
     assert "<caption>Two rows.</caption>" in t._repr_html_() and "<td>0.1235</td>" in t._repr_html_()
     with pytest.raises(ValueError, match="caption and a name"):
         md_table(["a"], [[1]], caption="only a caption")
+    # a cross-reference in the caption leaves the table without a label in the book
+    # (Sphinx then reports the table's own {numref} as undefined): refused by name
+    with pytest.raises(ValueError, match="caption of tbl-ref holds a role"):
+        md_table(["a"], [[1]], caption="Beside {numref}`tbl-two`.", name="tbl-ref")
+    assert md_table(["a"], [[1]], caption="Math $W_P$ and `code`.", name="tbl-m").caption

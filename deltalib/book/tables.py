@@ -6,6 +6,8 @@ in ``_config.yml``), so a table built here is a real table in the book and in Ju
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 __all__ = ["md_table", "Table"]
@@ -70,6 +72,10 @@ def md_table(header, rows, *, fmt: str = ".4g", caption: str | None = None,
     if caption is not None or name is not None:
         if not caption or not name:
             raise ValueError("md_table: a numbered table needs both a caption and a name")
+        if re.search(r"\{[a-z:]+\}`", caption):
+            # Sphinx registers no label for a table whose caption holds a cross-reference
+            raise ValueError(f"md_table: the caption of {name} holds a role ({caption!r}); "
+                             "refer to other figures and tables in the text instead")
         return Table(header, body, caption, name)
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(row) + " |" for row in body]
