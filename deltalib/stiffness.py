@@ -67,10 +67,9 @@ __all__ = [
     "pruning",
 ]
 
-#: Whether :func:`grid_indices` prunes by default (``prune=None``): the compiled path then
-#: evaluates only the blocks of the grid that can hold kappa_W or eta_W
-#: (:mod:`deltalib.kernels.pruning`), with the full pass's answer to the bit.  Set it with
-#: :func:`pruning`.
+#: Whether :func:`grid_indices` prunes by default (``prune=None``): both paths then evaluate
+#: only the blocks of the grid that can hold kappa_W or eta_W (:mod:`deltalib.kernels.pruning`
+#: and its numpy twin), with the full pass's answer to the bit.  Set it with :func:`pruning`.
 PRUNE = True
 
 
@@ -435,9 +434,11 @@ def _pruned_numpy(geometry: Geometry, axes, bad: FirstBad, stop_at_bad: bool):
     ``axes`` (no mirror half, as the numpy path): (max kappa_s, min eta_s) in the scaled
     unit over the points not proved to lie below them, the first bad points noted in
     ``bad``.  The same blocks and bounds (:mod:`deltalib.kernels.boxes_np`, the numba
-    bounds' arithmetic on arrays), the same pruning rule; the remaining leaves in one pass
-    (in slabs of workspace.SLAB_POINTS points), their values those of the full pass point
-    for point, so the extrema and the first bad points are the full pass's."""
+    bounds' arithmetic on arrays), the same sample and pruning rule; the leaves not proved
+    good first, then the most promising eighth of the others, then the rest the extrema so
+    far cannot prune (in slabs of workspace.SLAB_POINTS points, a safe point between two),
+    their values those of the full pass point for point, so the extrema and the first bad
+    points are the full pass's."""
     from .kernels import boxes_np
     from .kernels.status import PRUNE_LEAF, PRUNE_MARGIN
     from .workspace import SLAB_POINTS

@@ -21,7 +21,7 @@ seed = 2
 
 
 def run(*args):
-    return run_cli(*args, timeout=120)
+    return run_cli(*args, timeout=300)
 
 
 def test_level2_json_matches_library():

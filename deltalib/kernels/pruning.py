@@ -26,14 +26,14 @@ Why the answer is the full pass's to the bit.  A pruned block is proved good, wi
 margins far above the kernels' rounding, so the kernels give each of its points the
 status 0: it holds no bad point, and the first bad point of each class (smallest flat
 index) lies in the evaluated blocks, which are evaluated whole (a bad point of the sample
-lies in one of them too).  Every value the kernels
-compute at a point of a pruned block is below kbest (above ebest): the bound holds for the
-exact indices, and ``margin`` (:data:`MARGIN`, relative) covers the kernels' own rounding
-error at a well-conditioned point, below 1e-13 where measured and at most about
-C u / WELL_REACH ~ 2e-10 C for a chain of C roundings; tests/test_pruning.py measures it against an independent
-computation.  kbest and ebest are values the kernels computed at good grid points, so the
-maximum over the evaluated points is the maximum over all points, and max and min do not
-round: the same float.
+lies in one of them too).  Every value the kernels compute at a point of a pruned block
+is below kbest (above ebest): the bound holds for the exact indices, and ``margin``
+(:data:`MARGIN`, relative) covers the kernels' own rounding error at a well-conditioned
+point, below 1e-13 where tests/test_pruning.py measures it against an independent
+computation and at most about C u / WELL_REACH ~ 2e-10 C for a chain of C roundings.
+kbest and ebest are values the kernels computed at good grid points (the sample's are
+folded into the result), so the maximum over the evaluated points is the maximum over all
+points, and max and min do not round: the same float.
 
 :func:`reduce_axes` is the Python entry point, :func:`.drivers.reduce_axes`'s twin for
 STIFFNESS.  Units: the caller's lengths (scaled as the drivers scale them).  Imports numpy,
