@@ -15,8 +15,9 @@ status (a crash, or death by the signal), never a traceback.  A run that finishe
 its signal is not the command's fault, but it proves nothing: the runs are counted, and
 most must have been interrupted (the workloads run for many times the longest delay).
 
-``DELTALIB_STRESS_RUNS`` sets the number of runs (default 24, about two minutes on a quiet
-machine here); ``make stress`` runs hundreds with two CPU-hungry processes
+``DELTALIB_STRESS_RUNS`` sets the number of runs (default 16, two per command, about a
+minute and a half on a quiet machine here); ``make stress`` runs hundreds with two
+CPU-hungry processes
 (``DELTALIB_STRESS_HOGS``).
 """
 
@@ -34,7 +35,7 @@ from helpers import run_cli, start_cli
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="Linux /proc")
 
-RUNS = int(os.environ.get("DELTALIB_STRESS_RUNS", "24"))
+RUNS = int(os.environ.get("DELTALIB_STRESS_RUNS", "16"))
 HOGS = int(os.environ.get("DELTALIB_STRESS_HOGS", "1"))
 SEED = int(os.environ.get("DELTALIB_STRESS_SEED", str(int(time.time()))))
 
