@@ -124,7 +124,7 @@ TEST_JOBS ?= $(shell n=$$(nproc 2>/dev/null || echo 2); [ $$n -gt 4 ] && n=4; ec
 XDIST = $(if $(filter-out 0 1,$(TEST_JOBS)),-n $(TEST_JOBS),)
 
 unit: $(VENV_STAMP)
-	$(BIN)/python -m pytest tests --ignore=tests/browser -q --durations=15 $(XDIST) $(if $(XDIST),--dist loadfile,)
+	$(BIN)/python -m pytest tests --ignore=tests/browser -q -rs --durations=15 $(XDIST) $(if $(XDIST),--dist loadfile,)
 
 notebooks: $(VENV_STAMP)
 	$(BIN)/python -m pytest --nbmake --nbmake-timeout=$(NB_TIMEOUT) -q $(XDIST) notebooks
