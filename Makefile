@@ -127,7 +127,7 @@ unit: $(VENV_STAMP)
 	$(BIN)/python -m pytest tests --ignore=tests/browser -q -rs --durations=15 $(XDIST) $(if $(XDIST),--dist loadfile,)
 
 notebooks: $(VENV_STAMP)
-	$(BIN)/python -m pytest --nbmake --nbmake-timeout=$(NB_TIMEOUT) -q $(XDIST) notebooks
+	$(BIN)/python -m pytest --nbmake --nbmake-timeout=$(NB_TIMEOUT) -q --durations=0 $(XDIST) notebooks
 
 browser: $(VENV_STAMP) chromium
 	$(BIN)/python -m pytest tests/browser -q
