@@ -294,3 +294,22 @@ def test_boxes_are_the_generators_output():
 
     assert Path(boxes.__file__).read_text() == tmgen.source()
     assert Path(boxes_np.__file__).read_text() == tmgen.source_numpy()
+
+
+def test_what_is_not_pruned_is_the_full_pass():
+    """Another kind (Algorithm 1's errors), k != 1 and a robot as built are reduced in full
+    by the pruned entry points: the drivers' answer."""
+    from deltalib import robot as rb
+    from deltalib.kernels.status import ERRORS
+
+    g = Geometry(a=39.9863, b=79.9235, R=10.0166, r=9.9834)
+    xs, ys, zs = box_axes(CASE_BOX, g.home, (12, 12, 8))
+    ce, se = math.cos(1e-3), math.sin(1e-3)
+    for kind, p0, p1 in ((ERRORS, ce, se), (STIFFNESS, 2.0, 0.0)):
+        full = drivers.reduce_axes(kind, xs, ys, zs, g.a, g.b, g.R, g.r, p0, p1)
+        other = pruning.reduce_axes(kind, xs, ys, zs, g.a, g.b, g.R, g.r, p0, p1)
+        assert other.values.tobytes() == full.values.tobytes()
+        assert other.computed == other.evaluated == full.evaluated
+    robot = rb.Robot.nominal(g).deviated(np.full(33, 1e-3))
+    on = stiffness.grid_indices(robot, xs, ys, zs, prune=True)
+    assert on == stiffness.grid_indices(robot, xs, ys, zs, prune=False)
