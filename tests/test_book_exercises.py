@@ -75,3 +75,10 @@ def test_numbered_table_has_caption_name_and_both_forms():
     with pytest.raises(ValueError, match="caption of tbl-ref holds a role"):
         md_table(["a"], [[1]], caption="Beside {numref}`tbl-two`.", name="tbl-ref")
     assert md_table(["a"], [[1]], caption="Math $W_P$ and `code`.", name="tbl-m").caption
+    # a | inside a cell would end it ("exactly one table expected", and no label)
+    piped = md_table(["worst |e| (cm)", "b"], [["x|y", 1]], caption="Pipes.", name="tbl-p")
+    body = piped._repr_markdown_().splitlines()[3:-1]
+    assert body[0] == "| worst \\|e\\| (cm) | b |" and body[2] == "| x\\|y | 1 |"
+    assert [len(line.replace("\\|", "").split("|")) for line in body] == [4, 4, 4]
+    assert "<th>worst |e| (cm)</th>" in piped._repr_html_()
+    assert "worst \\|e\\|" in md_table(["worst |e|"], [[1]]).data

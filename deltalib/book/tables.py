@@ -37,9 +37,7 @@ class Table:
         self.header, self.body, self.caption, self.name = list(header), body, caption, name
 
     def markdown(self) -> str:
-        lines = ["| " + " | ".join(self.header) + " |", "|" + "---|" * len(self.header)]
-        lines += ["| " + " | ".join(row) + " |" for row in self.body]
-        return "\n".join(lines)
+        return _markdown(self.header, self.body)
 
     def _repr_markdown_(self) -> str:
         return (f"```{{table}} {self.caption}\n:name: {self.name}\n\n"
@@ -77,6 +75,13 @@ def md_table(header, rows, *, fmt: str = ".4g", caption: str | None = None,
             raise ValueError(f"md_table: the caption of {name} holds a role ({caption!r}); "
                              "refer to other figures and tables in the text instead")
         return Table(header, body, caption, name)
-    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    lines += ["| " + " | ".join(row) + " |" for row in body]
-    return Markdown("\n".join(lines))
+    return Markdown(_markdown(header, body))
+
+
+def _markdown(header, body) -> str:
+    """The Markdown table; a ``|`` inside a cell (``|e|``) is escaped, since it would
+    end the cell."""
+    def row(cells):
+        return "| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |"
+
+    return "\n".join([row(header), "|" + "---|" * len(header), *(row(r) for r in body)])
