@@ -133,11 +133,16 @@ notebooks: $(VENV_STAMP)
 browser: $(VENV_STAMP) chromium
 	$(BIN)/python -m pytest tests/browser -q
 
+## numba's on-disk cache filled once (deltalib.backend.compile_kernels): the tests' and
+## notebooks' processes then load the kernels instead of each compiling them.
+kernels: $(VENV_STAMP)
+	@$(BIN)/python -c "from deltalib.backend import compile_kernels; print(f'kernels compiled or loaded in {compile_kernels():.1f} s')"
+
 ## Everything, from scratch: unit tests, notebooks, the book, the browser test.
 ## It ends with the time of each stage (also when a stage fails: the stages run so far).
 test: $(VENV_STAMP) git-filter $(VENDOR_STAMP) chromium
 	@start=$$(date +%s); times=""; status=0; \
-	for stage in unit notebooks book-ci browser; do \
+	for stage in kernels unit notebooks book-ci browser; do \
 	  t0=$$(date +%s); \
 	  $(MAKE) --no-print-directory $$stage || status=$$?; \
 	  times="$$times $$stage $$(( $$(date +%s) - t0 )) s,"; \
