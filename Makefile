@@ -136,7 +136,7 @@ browser: $(VENV_STAMP) chromium
 ## numba's on-disk cache filled once (deltalib.backend.compile_kernels): the tests' and
 ## notebooks' processes then load the kernels instead of each compiling them.
 kernels: $(VENV_STAMP)
-	@$(BIN)/python -c "from deltalib.backend import compile_kernels; print(f'kernels compiled or loaded in {compile_kernels():.1f} s')"
+	@$(BIN)/python -c "from deltalib.precompile import compile_kernels; print(f'kernels compiled or loaded in {compile_kernels():.1f} s')"
 
 ## Everything, from scratch: unit tests, notebooks, the book, the browser test.
 ## It ends with the time of each stage (also when a stage fails: the stages run so far).

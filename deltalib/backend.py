@@ -24,7 +24,7 @@ from importlib.util import find_spec
 from . import interrupt
 from .errors import DeltaError
 
-__all__ = ["BACKENDS", "HAVE_NUMBA", "select", "kernels", "threads", "compile_kernels"]
+__all__ = ["BACKENDS", "HAVE_NUMBA", "select", "kernels", "threads"]
 
 #: Accepted values of the ``backend`` keyword.
 BACKENDS = ("auto", "numpy", "numba")
@@ -88,27 +88,3 @@ def threads() -> int:
     """Number of threads the parallel kernels use (1 without numba)."""
     return kernels().threads() if HAVE_NUMBA else 1
 
-
-def compile_kernels() -> float:
-    """Compile the kernels that Level 1 and Level 2 call on the grid of W_P into numba's
-    on-disk cache, and return the seconds it took (0 without numba).
-
-    A kernel compiles on its first call in a process and is then loaded from the cache by
-    every later process; the pruned reduction's bounds (:mod:`deltalib.kernels.boxes`)
-    take the longest, about a minute and a half on a 2-core machine.  Processes that start
-    before the cache holds a kernel each compile it again, so ``make test`` calls this once
-    before its parallel stages."""
-    if not HAVE_NUMBA:
-        return 0.0
-    import time
-
-    from . import accuracy, stiffness, workspace
-    from .geometry import Geometry
-
-    start = time.perf_counter()
-    g = Geometry(a=39.9863, b=79.9235, R=10.0166, r=9.9834)   # the thesis's selected design, cm
-    axes = workspace.box_axes((40.0, 40.0, 30.0), g.home, (80, 80, 40))
-    stiffness.grid_indices(g, *axes, invalid="nan", backend="numba")
-    small = workspace.box_grid((40.0, 40.0, 30.0), g.home, (5, 5, 4))
-    accuracy.workspace_errors(g, small, 1e-3, backend="numba")
-    return time.perf_counter() - start

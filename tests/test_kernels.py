@@ -153,6 +153,14 @@ def test_cos_third_acos_against_numpy_trig():
     assert np.max(np.abs(got - ref) / ref) < 5e-16
 
 
+def test_the_written_out_coefficients_are_the_chebyshev_fit():
+    # the fit, redone here, gives the kernel's constants up to its own last digits
+    fit = np.array(point._third_angle_fit())
+    assert len(point._THIRD) == len(fit) == 9
+    np.testing.assert_allclose(point._THIRD, fit, rtol=1e-6, atol=0)
+    assert all(isinstance(c, float) for c in point._THIRD)
+
+
 def test_joint_angles_agree_with_ik_through_the_pose():
     # the kernel's cos/sin of theta_1i (rational half-angle forms) against numpy's ik
     from deltalib.kinematics import ik

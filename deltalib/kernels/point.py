@@ -123,7 +123,14 @@ def _third_angle_fit(degree: int = 8) -> tuple:
     return tuple(float(c) for c in chebyshev.cheb2poly(coef))
 
 
-_THIRD = _third_angle_fit()
+#: The coefficients of :func:`_third_angle_fit`, written out: the fit's last digits depend
+#: on the process's linear-algebra state (a least-squares fit whose power basis amplifies
+#: rounding; two processes of one test run gave 1.2082819929e-06 and 1.2082819917e-06 for
+#: the last), and numba freezes them into the compiled kernels, so they are fixed here for
+#: every process and every cache.  The tests hold them to the fit to 1e-6 relative.
+_THIRD = (0.9396926205928783, 0.06582179542175046, -0.006431404428180512,
+          0.0011068109409095531, -0.0002337206708982351, 5.436474012830737e-05,
+          -1.3585117760425878e-05, 4.325623469557197e-06, -1.2082819929372867e-06)
 
 
 @inline
