@@ -58,8 +58,9 @@ WORKLOADS = {
                                "--tol-height", "0.01", "--tol-tilt-deg", "0.01", "--after-homing",
                                "--accuracy", "0.175,0.175,0.2", "--allocate", "--max-boxes", "100000",
                                "--json"], 1.5),
-    # the fit of 3000 measured poses and its 10-fold validation
-    "calibrate": (lambda d: ["calibrate", *G, "--measurements", str(d / "poses.csv"), "--folds", "10",
+    # the fit of 12000 measured poses and its 20-fold validation (3000 poses and 10 folds
+    # could end before a signal 3.4 s in, on a quiet machine)
+    "calibrate": (lambda d: ["calibrate", *G, "--measurements", str(d / "poses.csv"), "--folds", "20",
                              "--out", str(d / "built.toml"), "--json"], 1.5),
     "plan": (lambda d: ["calibrate", *G, "--plan", "60", "--box", "40,40,30", "--candidates", "20000",
                         "--index", "O2", "--out", str(d / "plan.csv"), "--json"], 1.5),
@@ -93,7 +94,7 @@ def hogs():
 
 
 def write_poses(path):
-    """3000 poses of a robot built off the case study's, measured with 0.001 cm of noise."""
+    """12000 poses of a robot built off the case study's, measured with 0.001 cm of noise."""
     import math
 
     from deltalib import calibration as cal
@@ -102,7 +103,7 @@ def write_poses(path):
 
     nominal = rb.Robot.nominal(Geometry(*(float(v) for v in G[1::2])), unit="cm")
     built = cal.built_robot(nominal, 0.01, math.radians(0.01), math.radians(0.05), seed=1)
-    theta = cal.poses_in_box(nominal, 3000, (40, 40, 30), seed=2)
+    theta = cal.poses_in_box(nominal, 12000, (40, 40, 30), seed=2)
     cal.write_measurements(path, theta, cal.simulate(built, theta, noise=0.001, seed=3).values)
 
 
