@@ -23,10 +23,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import time
 
 import numpy as np
+
+import run  # benchmarks/run.py: the CPU's name and best_of
 
 from deltalib import casestudy
 from deltalib.dynamics import Dynamics, Masses, Motor, Task
@@ -45,25 +46,10 @@ EXAMPLE = {"motor": dict(max_torque_Nm=3.8, max_speed_rpm=5000, inertia_kgm2=0.6
 LEVEL1_EVALUATIONS = 20 * 400
 
 
-def cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
 def best_of(f, repeat: int) -> float:
+    """run.py's best_of after one call that compiles and warms what f needs."""
     f()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        f()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+    return run.best_of(f, repeat)
 
 
 def main(argv=None) -> int:
@@ -80,7 +66,7 @@ def main(argv=None) -> int:
     a = 10 * rng.normal(size=P.shape)
     task = machine.task
     links = machine.links
-    out = {"cpu": cpu_name()}
+    out = {"cpu": run.cpu_model()}
     out["torques_s"] = best_of(lambda: dyn.torques(P, v, a), max(2, args.repeat // 10))
     out["demand_s"] = best_of(lambda: dyn.demand(P, task), max(2, args.repeat // 10))
     out["links_s"] = best_of(lambda: link_stiffness(g, P, links, k=2e4, unit="cm"), max(2, args.repeat // 10))

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import time
 
-from . import accuracy, stiffness, workspace
+from . import accuracy, casestudy, stiffness, workspace
 from .backend import HAVE_NUMBA
 from .geometry import Geometry
 
@@ -26,9 +26,9 @@ def compile_kernels() -> float:
         return 0.0
 
     start = time.perf_counter()
-    g = Geometry(a=39.9863, b=79.9235, R=10.0166, r=9.9834)   # the thesis's selected design, cm
-    axes = workspace.box_axes((40.0, 40.0, 30.0), g.home, (80, 80, 40))
+    g = Geometry(**dict(zip(("a", "b", "R", "r"), casestudy.SELECTED)))  # the thesis's G*, cm
+    axes = workspace.box_axes(casestudy.BOX, g.home, casestudy.GRID)
     stiffness.grid_indices(g, *axes, invalid="nan", backend="numba")
-    small = workspace.box_grid((40.0, 40.0, 30.0), g.home, (5, 5, 4))
+    small = workspace.box_grid(casestudy.BOX, g.home, (5, 5, 4))
     accuracy.workspace_errors(g, small, 1e-3, backend="numba")
     return time.perf_counter() - start

@@ -113,13 +113,15 @@ def test_a_calibration_writes_a_robot_file_that_every_command_reads(files):
     # process, lands on the same robot within a thousandth of each parameter's standard
     # error (the least squares stop at 1e-12 of the cost, and two processes may round
     # their BLAS calls differently, which moves a poorly observed parameter by ~1e-8 cm)
-    values = np.array([math.radians(p["value"]) if p["name"].endswith("_deg") else p["value"]
-                       for p in rep["parameters"]])
-    np.testing.assert_allclose(robot.vector(), values, rtol=1e-13, atol=0)
+    def model_units(key):  # the report's degrees as the robot vector's radians; 0 if absent
+        values = [p[key] if p[key] is not None else 0.0 for p in rep["parameters"]]
+        return np.array([math.radians(v) if p["name"].endswith("_deg") else v
+                         for v, p in zip(values, rep["parameters"])])
+
+    np.testing.assert_allclose(robot.vector(), model_units("value"), rtol=1e-13, atol=0)
     lib = cal.calibrate(NOMINAL, cal.read_measurements(files["good"]), folds=0)
     ident = np.array([p["identified"] for p in rep["parameters"]])
-    std = np.array([(math.radians(p["std"]) if p["name"].endswith("_deg") else p["std"])
-                    if p["identified"] else 0.0 for p in rep["parameters"]])
+    std = np.where(ident, model_units("std"), 0.0)
     assert ident.sum() == 24 and np.all(std[ident] > 0)
     diff = np.abs(robot.vector() - lib.robot.vector())
     assert np.all(diff[~ident] == 0.0)            # fixed at nominal in both

@@ -32,11 +32,6 @@ def add_link_options(p) -> None:
                    help="length unit of --a --b --R --r and --point (a robot file states its own)")
 
 
-def _in_frame(args, K) -> np.ndarray:
-    """A stiffness matrix (thesis axes) along the robot's axes (:meth:`MachineIO.matrix`)."""
-    return np.asarray(machine_io(args).matrix(np.asarray(K, float)), float)
-
-
 def link_report(args, model, robot, point):
     """``(out, lines)`` of the links' part of the report, or ``({}, [])`` without --link."""
     if args.link is None:
@@ -58,13 +53,14 @@ def link_report(args, model, robot, point):
     metres = metres_per_unit(robot, args.unit)        # refuses a unit that contradicts the file's
     unit = robot.unit or args.unit
     res = compare_stiffness(model, point, links, k=args.k, unit=unit)
+    io = machine_io(args)
     spacing = (args.rod_spacing if args.rod_spacing is not None
                else float(np.mean(robot.legs.a)) * DEFAULT_SPACING * metres)
     out = {"stiffness_without_links_N_per_mm": float(res.min_without),
            "stiffness_with_links_N_per_mm": float(res.min_with),
            "links_share": float(res.ratio),
-           "K_without_links_N_per_mm": _in_frame(args, res.without).tolist(),
-           "K_with_links_N_per_mm": _in_frame(args, res.with_links).tolist(),
+           "K_without_links_N_per_mm": np.asarray(io.matrix(res.without)).tolist(),  # the robot's axes
+           "K_with_links_N_per_mm": np.asarray(io.matrix(res.with_links)).tolist(),
            "link": arm.describe(), "rods": "rigid" if rods is None else rods.describe(),
            "rod_spacing_m": spacing}
     lines = [f"stiffness in the weakest direction (k = {_fmt(args.k)} N m/rad): "
