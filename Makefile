@@ -1,10 +1,12 @@
 # deltalib: build the book, run the tests.
-#   make book   build the HTML book into _build/html (notebooks executed, cached)
+#   make book   build the HTML book into _build/html (notebooks executed)
 #   make test   unit tests + notebooks + book from scratch + browser test
 #   make lab    JupyterLab on notebooks/
 #   make bench  benchmarks: speed of the models and the design (the case study with its
-#               pruning on and off), the interval methods, the tolerance estimators, and
-#               the book's explorers (when the book is built)
+#               pruning on and off), the per-point kernels against the machine's
+#               measured scalar and SIMD throughput (a roofline), the interval
+#               methods, the tolerance estimators, and the book's explorers (when
+#               the book is built)
 #   make stress hundreds of random Ctrl-C / SIGTERM to the long commands, beside CPU hogs
 #   make mutate mutation testing (mutmut) of the models, the design and the config; not
 #               part of make test (slow); make mutate MODULES=deltalib/config.py for one
@@ -84,11 +86,13 @@ $(VENDOR_STAMP): $(NODE_STAMP) $(VENV_STAMP) Makefile book/_ext/plotly_2d.js boo
 	cp $(NODE_DIR)/node_modules/@fortawesome/fontawesome-free/css/all.min.css $(VENDOR)/fontawesome/css/
 	@touch $@
 
-## The book. Local builds reuse the execution cache (keyed on cell sources).
+## The book, its pages read (and so its notebooks executed) in BOOK_JOBS processes
+## (book/_ext/build_parallel.py: jupyter-book build with Sphinx's -j). A local build
+## reads again only the pages that changed.
 book: $(VENV_STAMP) git-filter $(VENDOR_STAMP) chromium
 	@start=$$(date +%s); \
-	$(BIN)/jupyter-book build . $(BOOK_FLAGS); \
-	echo "book built in $$(( $$(date +%s) - start )) s"
+	$(BIN)/python book/_ext/build_parallel.py $(BOOK_JOBS) . $(BOOK_FLAGS); \
+	echo "book built in $$(( $$(date +%s) - start )) s ($(BOOK_JOBS) processes)"
 
 ## The book from scratch (test / CI): every notebook executed inline, as in `make book`.
 book-ci: $(VENV_STAMP) $(VENDOR_STAMP) chromium
@@ -101,8 +105,8 @@ book-ci: $(VENV_STAMP) $(VENDOR_STAMP) chromium
 	grep -q 'execute_notebooks: inline' $(BUILD)/_config.ci.yml
 	grep -q 'deltalib_book: /' $(BUILD)/_config.ci.yml
 	@start=$$(date +%s); \
-	$(BIN)/jupyter-book build . --all --config $(BUILD)/_config.ci.yml $(BOOK_FLAGS); \
-	echo "book built in $$(( $$(date +%s) - start )) s"
+	$(BIN)/python book/_ext/build_parallel.py $(BOOK_JOBS) . --all --config $(BUILD)/_config.ci.yml $(BOOK_FLAGS); \
+	echo "book built in $$(( $$(date +%s) - start )) s ($(BOOK_JOBS) processes)"
 
 ## Debian's Chromium for the browser test (Playwright cannot download its own here).
 chromium:
@@ -123,6 +127,7 @@ chromium:
 ## At most 4 by default: each process holds its own compiled kernels and Level 1 runs.
 TEST_JOBS ?= $(shell n=$$(nproc 2>/dev/null || echo 2); [ $$n -gt 4 ] && n=4; echo $$n)
 XDIST = $(if $(filter-out 0 1,$(TEST_JOBS)),-n $(TEST_JOBS),)
+BOOK_JOBS ?= $(if $(filter-out 0,$(TEST_JOBS)),$(TEST_JOBS),1)
 
 unit: $(VENV_STAMP)
 	$(BIN)/python -m pytest tests --ignore=tests/browser -q -rs --durations=15 $(XDIST) $(if $(XDIST),--dist loadfile,)
@@ -131,7 +136,7 @@ notebooks: $(VENV_STAMP)
 	$(BIN)/python -m pytest --nbmake --nbmake-timeout=$(NB_TIMEOUT) -q --durations=0 $(XDIST) notebooks
 
 browser: $(VENV_STAMP) chromium
-	$(BIN)/python -m pytest tests/browser -q
+	$(BIN)/python -m pytest tests/browser -q --durations=15 $(XDIST) $(if $(XDIST),--dist load,)
 
 ## numba's on-disk cache filled once (deltalib.backend.compile_kernels): the tests' and
 ## notebooks' processes then load the kernels instead of each compiling them.
@@ -163,6 +168,7 @@ lab: $(VENV_STAMP) git-filter
 bench: $(VENV_STAMP)
 	$(BIN)/python benchmarks/run.py
 	$(BIN)/python benchmarks/pruning.py
+	$(BIN)/python benchmarks/roofline.py
 	$(BIN)/python benchmarks/interval.py
 	$(BIN)/python benchmarks/tolerance.py --mc-stride 16
 	$(BIN)/python benchmarks/atlas.py

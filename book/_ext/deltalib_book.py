@@ -1,6 +1,6 @@
 """Sphinx extension for the deltalib book.
 
-What the configuration cannot say, in four small pieces:
+What the configuration cannot say, in small pieces:
 
 * Equations carry the thesis's numbers (``_thesis_equation_numbers``).
 * Pages with widgets get a script before require.js that sets up require.js and MathJax
@@ -21,6 +21,9 @@ What the configuration cannot say, in four small pieces:
   ``environment/node_modules``), gives each plotly figure a ``<noscript>`` static image of
   itself (drawn in headless Chromium, /usr/bin/chromium or ``DELTALIB_CHROMIUM``) and writes the search page's text table (snippets from
   file://, math as text); the search page loads it (``_search_page_scripts``).
+* Two extensions of Jupyter Book's that do not declare whether pages may be read in
+  several processes are declared safe for it (``_PARALLEL_READ_SAFE`` says why), so
+  that ``build_parallel.py`` can execute the notebooks side by side.
 * When the HTML build finishes, ``_export_port_cases`` writes the random cases of
   ``deltalib.book.port_cases`` (deltalib's answers to >= 1,000 inputs) to
   ``_static/explorers/cases.json`` in the output, for the browser test of the port.
@@ -53,6 +56,25 @@ def _check_versions(app, config):
                 "equation numbering and output check against this version",
                 name, ".".join(map(str, _WRITTEN_FOR[name])), ".".join(map(str, version)),
                 type="deltalib", subtype="version")
+
+
+#: Extensions the book loads that do not say whether Sphinx may read pages in several
+#: processes (``book/_ext/build_parallel.py``), with why they may: neither keeps state
+#: of its own while the pages are read.
+_PARALLEL_READ_SAFE = {
+    # replaces the toctree collector's section numbering at builder-inited; the numbers
+    # are assigned in the main process once every page has been read and merged
+    "sphinx_multitoc_numbering": "numbers sections after the read, in the main process",
+    # adds transforms for the LaTeX builder only; the book is built as HTML
+    "sphinx_jupyterbook_latex": "acts only for the LaTeX builder",
+}
+
+
+def _declare_parallel_read(app):
+    for name in _PARALLEL_READ_SAFE:
+        ext = app.extensions.get(name)
+        if ext is not None and ext.parallel_read_safe is None:
+            ext.parallel_read_safe = True
 
 
 # --- equation numbers as the thesis numbers them -------------------------------------
@@ -292,6 +314,7 @@ def setup(app):
     app.connect("build-finished", _finish_pages)
     app.connect("html-page-context", _search_page_scripts)
     app.connect("config-inited", _check_versions)
+    app.connect("builder-inited", _declare_parallel_read)
     app.connect("html-page-context", _fix_page_scripts, priority=900)
     # after the toctree collector (priority 500) has numbered figures and equations
     app.connect("env-get-updated", _thesis_equation_numbers, priority=900)
