@@ -12,7 +12,8 @@ run on this machine (CPU, cores and load first), all on one thread:
 * for each per-point kernel of a drawing (:func:`deltalib.kernels.point.stiffness_chunk`,
   kappa_s and eta_s; :func:`deltalib.kernels.point.errors_chunk`, Algorithm 1's errors
   at eps_d): its speed in points per second and ns per point on 256-point chunks of the
-  case study's grid of W_P at G*; the floating-point operations of its compiled code
+  case study's grid of W_P at G*, and that of the same kernel built without the
+  vectoriser (its values the same to the bit); the floating-point operations of its compiled code
   (counted in numba's optimised LLVM IR of a build without the vectoriser, where one pass
   of the loop is one point; each operation once, so an upper estimate where a branch is
   not taken) and its calls into libm; the share of packed SIMD
@@ -27,6 +28,7 @@ half its instructions are packed).
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import re
@@ -75,20 +77,6 @@ for _ in range(int(sys.argv[2])):
     best = min(best, time.perf_counter() - t)
 asm = loop.inspect_asm(loop.signatures[0])
 print(json.dumps({{"seconds": best, "flops": ({LOOP_FLOPS} + 2) * {LOOP_N} * reps, "asm": asm}}))
-"""
-
-#: A kernel of deltalib.kernels.point compiled without LLVM's vectoriser, one point per
-#: pass of its loop: the floating-point operations of its IR are those of one point.
-_SCALAR_IR = """
-import json, sys, numba
-from deltalib.kernels import point
-from deltalib.kernels.status import CHUNK
-import numpy as np
-name, nout, nextra = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
-f = numba.njit(cache=False, nogil=True, error_model="numpy")(getattr(point, name).py_func)
-a = [np.zeros(CHUNK) for _ in range(3)]
-f(*a, CHUNK, 40.0, 80.0, 10.0, 10.0, *([0.5] * nextra), *[np.zeros(CHUNK) for _ in range(nout + 2)])
-print(json.dumps({"ir": f.inspect_llvm(f.signatures[0])}))
 """
 
 #: x86 floating-point arithmetic on doubles, packed (…pd) and scalar (…sd).
@@ -152,8 +140,12 @@ def bandwidth(repeat: int) -> float:
     return 2 * src.nbytes / t / 1e9
 
 
-def kernel_figures(name: str, repeat: int) -> dict:
-    """Speed and static counts of one per-point kernel of deltalib.kernels.point."""
+def build_figures(name: str, repeat: int) -> dict:
+    """One per-point kernel of deltalib.kernels.point, compiled in this process (not loaded
+    from numba's cache, so that its IR and assembly can be read; the same source and flags
+    as the cached one, under this process's vectoriser switches): its time on 16 chunks of
+    the case study's grid, its floating-point operations and libm calls (IR) and its packed
+    and scalar instructions (assembly), and a SHA-256 of its outputs' bytes."""
     import numba
 
     from deltalib import casestudy, workspace
@@ -174,35 +166,53 @@ def kernel_figures(name: str, repeat: int) -> dict:
         outs = [np.empty(n) for _ in range(4)]
         extra = (float(np.cos(THESIS_EPS)), float(np.sin(THESIS_EPS)))
         moved = 8 * (3 + 6)
-    kern = getattr(point, name)
-    # a copy compiled here, not loaded from numba's cache, so that its assembly can be
-    # read; the same source, the same flags as the cached one
-    fresh = numba.njit(cache=False, nogil=True, error_model="numpy")(kern.py_func)
+    fresh = numba.njit(cache=False, nogil=True, error_model="numpy")(getattr(point, name).py_func)
 
-    def run(f):
+    def run():
         for lo in range(0, n, CHUNK):
             sl = slice(lo, lo + CHUNK)
-            f(X[sl], Y[sl], Z[sl], CHUNK, g.a, g.b, g.R, g.r, *extra, *(o[sl] for o in outs), S[sl], M[sl])
+            fresh(X[sl], Y[sl], Z[sl], CHUNK, g.a, g.b, g.R, g.r, *extra, *(o[sl] for o in outs),
+                  S[sl], M[sl])
 
-    run(kern)
-    run(fresh)
-    t = best_of(lambda: run(kern), repeat)
-    asm = fresh.inspect_asm(fresh.signatures[0])
+    run()
+    t = best_of(run, repeat)
+    sig = fresh.signatures[0]
+    asm = fresh.inspect_asm(sig)
     packed, scalar = instructions(asm)
+    flops, calls = ir_flops(fresh.inspect_llvm(sig))
+    return {"seconds": t, "points": n, "flops": flops, "libm_calls": calls, "packed": packed,
+            "scalar": scalar, "lanes": lanes(asm), "bytes_per_point": moved,
+            "values": hashlib.sha256(b"".join(o.tobytes() for o in (*outs, S, M))).hexdigest()}
+
+
+def kernel_figures(name: str, repeat: int) -> dict:
+    """:func:`build_figures` of the usual build (this process) and of a build without the
+    vectoriser (a process of its own): its floating-point operations are those of one point,
+    one pass of the loop, and its time says what the vectorisation gains."""
+    vec = build_figures(name, repeat)
     env = dict(os.environ, NUMBA_LOOP_VECTORIZE="0", NUMBA_SLP_VECTORIZE="0")
-    out = subprocess.run([sys.executable, "-c", _SCALAR_IR, name, str(len(outs)), str(len(extra))],
+    out = subprocess.run([sys.executable, __file__, "--scalar-build", name, "--repeat", str(repeat)],
                          env=env, capture_output=True, text=True, check=True)
-    flops, calls = ir_flops(json.loads(out.stdout)["ir"])
-    return {"points_per_s": n / t, "ns_per_point": t / n * 1e9, "flops_per_point": flops,
-            "libm_calls": calls, "packed": packed, "scalar": scalar, "lanes": lanes(asm),
-            "bytes_per_point": moved}
+    sca = json.loads(out.stdout)
+    if sca["values"] != vec["values"]:
+        raise SystemExit(f"{name}: the scalar build's values differ from the vectorised build's "
+                         f"(SHA-256 of the outputs {sca['values'][:12]} and {vec['values'][:12]})")
+    n = vec["points"]
+    return {"points_per_s": n / vec["seconds"], "ns_per_point": vec["seconds"] / n * 1e9,
+            "scalar_ns_per_point": sca["seconds"] / n * 1e9, "flops_per_point": sca["flops"],
+            "libm_calls": sca["libm_calls"], "packed": vec["packed"], "scalar": vec["scalar"],
+            "lanes": vec["lanes"], "bytes_per_point": vec["bytes_per_point"]}
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--repeat", type=int, default=7, help="timings per figure, the fastest counts (default 7)")
     p.add_argument("--reps", type=int, default=200_000, help="passes of the throughput loop (default 200000)")
+    p.add_argument("--scalar-build", metavar="KERNEL", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
+    if args.scalar_build:  # the child of kernel_figures, under NUMBA_LOOP_VECTORIZE=0
+        print(json.dumps(build_figures(args.scalar_build, args.repeat)))
+        return 0
     if args.repeat < 1 or args.reps < 1:
         print(f"error: --repeat and --reps must be >= 1, got {args.repeat} and {args.reps}", file=sys.stderr)
         return 2
@@ -227,7 +237,9 @@ def main(argv=None) -> int:
         mem_bound = bw * 1e9 / k["bytes_per_point"]
         libm = ", ".join(f"{v} {n}" for n, v in sorted(k["libm_calls"].items())) or "none"
         print(f"  {name}:")
-        print(f"    speed            {k['points_per_s'] / 1e6:7.2f} M points/s ({k['ns_per_point']:.1f} ns a point)")
+        print(f"    speed            {k['points_per_s'] / 1e6:7.2f} M points/s ({k['ns_per_point']:.1f} ns a point); "
+              f"built without the vectoriser {k['scalar_ns_per_point']:.1f} ns a point "
+              f"({k['scalar_ns_per_point'] / k['ns_per_point']:.2f} times the usual build's time), the same values")
         print(f"    compiled code    {k['flops_per_point']} flop per point (each operation once), libm calls: {libm}")
         print(f"    instructions     {k['packed']} packed ({k['lanes']} doubles wide), {k['scalar']} scalar "
               f"double ({100 * share:.0f}% packed)")
