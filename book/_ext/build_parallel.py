@@ -45,6 +45,9 @@ def main(argv: list[str]) -> int:
         cli.main.main(args=["build", *argv[1:]], prog_name="jupyter-book")
     except SystemExit as stop:
         return stop.code if isinstance(stop.code, int) else 1
+    except RuntimeError as failed:  # jupyter-book's "error in building your book" box
+        print(failed, file=sys.stderr)  # the cause is above it, in Sphinx's own words
+        return 1
     return 0
 
 
