@@ -225,8 +225,9 @@ def main(argv=None) -> int:
     bw = bandwidth(args.repeat)
     print("\nthis machine, one thread (a plain numba loop of multiply-adds on an array in L1):")
     for label, d in (("with LLVM's vectoriser", simd), ("without it (scalar)", scalar)):
-        print(f"  {label:24s} {d['gflops']:7.2f} Gflop/s   assembly: {d['packed']:3d} packed "
-              f"({d['lanes']} doubles wide), {d['scalar']:3d} scalar double instructions")
+        wide = f" ({d['lanes']} doubles wide)" if d["packed"] else ""
+        print(f"  {label:24s} {d['gflops']:7.2f} Gflop/s   assembly: {d['packed']:3d} packed{wide}, "
+              f"{d['scalar']:3d} scalar double instructions")
     print(f"  SIMD / scalar            {simd['gflops'] / scalar['gflops']:7.2f}")
     print(f"  memory bandwidth (256 MB copy, numpy): {bw:.1f} GB/s")
     print("\nthe per-point kernels, one thread, 256-point chunks of the case study's grid at G*:")
