@@ -34,5 +34,7 @@ def pytest_terminal_summary(terminalreporter):
     lines = _lines() + _FROM_WORKERS
     if lines:
         terminalreporter.write_sep("-", "page weights")
-        for line in lines:
+        # each process's report starts with the same header line: print it once
+        header = [line for line in lines if not line.startswith(" ")]
+        for line in header[:1] + [line for line in lines if line.startswith(" ")]:
             terminalreporter.write_line(line)
