@@ -51,8 +51,8 @@ LOOP_DEPTH = 8
 
 _CHAINS = 4
 #: floating-point operations per element and pass: 3 adds to start the chains, LOOP_DEPTH
-#: multiply-adds on each, 3 adds to join them
-LOOP_FLOPS = 3 + 2 * _CHAINS * LOOP_DEPTH + 3
+#: multiply-adds on each, 3 adds to join them and a multiply-add to scale the result
+LOOP_FLOPS = 3 + 2 * _CHAINS * LOOP_DEPTH + 3 + 2
 
 _LOOP = f"""
 import numba, numpy as np, time, json, sys
@@ -76,12 +76,13 @@ for _ in range(int(sys.argv[2])):
     loop(y, reps, 0.999999, 1e-7)
     best = min(best, time.perf_counter() - t)
 asm = loop.inspect_asm(loop.signatures[0])
-print(json.dumps({{"seconds": best, "flops": ({LOOP_FLOPS} + 2) * {LOOP_N} * reps, "asm": asm}}))
+print(json.dumps({{"seconds": best, "flops": {LOOP_FLOPS} * {LOOP_N} * reps, "asm": asm}}))
 """
 
-#: x86 floating-point arithmetic on doubles, packed (…pd) and scalar (…sd).
-_PACKED = re.compile(r"^\s*v?(add|sub|mul|div|sqrt|min|max|fn?m(add|sub)\d*)pd\b", re.M)
-_SCALAR = re.compile(r"^\s*v?(add|sub|mul|div|sqrt|min|max|fn?m(add|sub)\d*)sd\b", re.M)
+#: x86 floating-point arithmetic on doubles: the mnemonic, then pd (packed) or sd (scalar).
+_ARITH = r"^\s*v?(?:add|sub|mul|div|sqrt|min|max|fn?m(?:add|sub)\d*)"
+_PACKED = re.compile(_ARITH + r"pd\b.*$", re.M)
+_SCALAR = re.compile(_ARITH + r"sd\b", re.M)
 #: LLVM IR floating-point operations on doubles, scalar or <N x double>.
 _IR_OP = re.compile(r"= (fadd|fsub|fmul|fdiv)(?: \w+)* (<(\d+) x double>|double) ")
 _IR_INTRINSIC = re.compile(r"call (?:\w+ )*(<(\d+) x double>|double) @(?:llvm\.)?(sqrt|fma|fmuladd)\b")
@@ -89,7 +90,6 @@ _IR_LIBM = re.compile(r"call (?:\w+ )*double @(acos|asin|atan2|atan|cos|sin|tan|
 
 
 _WIDTH = {"xmm": 2, "ymm": 4, "zmm": 8}
-_PACKED_LINE = re.compile(r"^\s*v?(?:add|sub|mul|div|sqrt|min|max|fn?m(?:add|sub)\d*)pd\b.*$", re.M)
 
 
 def instructions(asm: str) -> tuple[int, int]:
@@ -100,7 +100,7 @@ def instructions(asm: str) -> tuple[int, int]:
 def lanes(asm: str) -> int:
     """Doubles per packed instruction: the widest register its packed arithmetic uses
     (xmm 2, ymm 4, zmm 8; 1 without packed arithmetic)."""
-    found = [w for line in _PACKED_LINE.findall(asm) for reg, w in _WIDTH.items() if f"%{reg}" in line]
+    found = [w for line in _PACKED.findall(asm) for reg, w in _WIDTH.items() if f"%{reg}" in line]
     return max(found, default=1)
 
 
@@ -119,12 +119,17 @@ def ir_flops(ir: str) -> tuple[int, dict]:
     return flops, calls
 
 
+def _vectoriser(on: bool) -> dict:
+    """This process's environment with numba's loop and SLP vectorisers on or off (numba
+    reads them once, at import: a build without them needs a process of its own)."""
+    flag = "1" if on else "0"
+    return dict(os.environ, NUMBA_LOOP_VECTORIZE=flag, NUMBA_SLP_VECTORIZE=flag)
+
+
 def loop_throughput(vectorise: bool, reps: int, repeat: int) -> dict:
     """The throughput loop in a process of its own (numba reads its vectoriser switches
     once, at import): Gflop/s and the (packed, scalar) instruction counts."""
-    env = dict(os.environ, NUMBA_LOOP_VECTORIZE="1" if vectorise else "0",
-               NUMBA_SLP_VECTORIZE="1" if vectorise else "0")
-    out = subprocess.run([sys.executable, "-c", _LOOP, str(reps), str(repeat)], env=env,
+    out = subprocess.run([sys.executable, "-c", _LOOP, str(reps), str(repeat)], env=_vectoriser(vectorise),
                          capture_output=True, text=True, check=True)
     data = json.loads(out.stdout)
     packed, scalar = instructions(data["asm"])
@@ -190,9 +195,8 @@ def kernel_figures(name: str, repeat: int) -> dict:
     vectoriser (a process of its own): its floating-point operations are those of one point,
     one pass of the loop, and its time says what the vectorisation gains."""
     vec = build_figures(name, repeat)
-    env = dict(os.environ, NUMBA_LOOP_VECTORIZE="0", NUMBA_SLP_VECTORIZE="0")
     out = subprocess.run([sys.executable, __file__, "--scalar-build", name, "--repeat", str(repeat)],
-                         env=env, capture_output=True, text=True, check=True)
+                         env=_vectoriser(False), capture_output=True, text=True, check=True)
     sca = json.loads(out.stdout)
     if sca["values"] != vec["values"]:
         raise SystemExit(f"{name}: the scalar build's values differ from the vectorised build's "

@@ -62,11 +62,9 @@ def _check_versions(app, config):
 #: processes (``book/_ext/build_parallel.py``), with why they may: neither keeps state
 #: of its own while the pages are read.
 _PARALLEL_READ_SAFE = {
-    # replaces the toctree collector's section numbering at builder-inited; the numbers
-    # are assigned in the main process once every page has been read and merged
-    "sphinx_multitoc_numbering": "numbers sections after the read, in the main process",
-    # adds transforms for the LaTeX builder only; the book is built as HTML
-    "sphinx_jupyterbook_latex": "acts only for the LaTeX builder",
+    "sphinx_multitoc_numbering": "replaces the toctree collector's section numbering, which "
+                                 "runs in the main process once every page is read and merged",
+    "sphinx_jupyterbook_latex": "adds transforms for the LaTeX builder only; the book is HTML",
 }
 
 
